@@ -1,0 +1,20 @@
+"""uavjax environments: `make(scenario, task, wind, **overrides)` and the training wrappers."""
+
+from uavjax.envs.config import SCENARIOS, TASKS, WAYPOINTS, EnvConfig, make_config
+from uavjax.envs.navigation import State, UAVNavEnv, observation_names
+from uavjax.envs.wrappers import AutoResetWrapper, wrap_for_training
+
+
+def make(scenario: int = 2, task: str = "nav", wind: bool = True, **overrides) -> UAVNavEnv:
+    """The navigation environment; bad arguments raise a one-line ValueError.
+
+    Example: `make(scenario=2, task="waypoint", wind=True, episode_length=1000)`.
+    Overrides are any `EnvConfig` field.
+    """
+    return UAVNavEnv(make_config(scenario=scenario, task=task, wind=wind, **overrides))
+
+
+__all__ = [
+    "SCENARIOS", "TASKS", "WAYPOINTS", "AutoResetWrapper", "EnvConfig", "State", "UAVNavEnv",
+    "make", "make_config", "observation_names", "wrap_for_training",
+]

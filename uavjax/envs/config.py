@@ -1,0 +1,161 @@
+"""Every number of the navigation environment (SPEC sections 1-4) in one validated config."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Literal
+
+SCENARIOS = (1, 2)
+TASKS = ("nav", "waypoint")
+
+# Waypoint lists of the authors' code (SPEC section 4).
+WAYPOINTS = {
+    1: ((1.0, 1.0, 2.5), (0.0, 2.0, 3.0), (-2.0, 2.0, 2.0), (-2.0, -2.0, 2.5),
+        (0.0, -2.0, 2.0), (1.0, -1.0, 3.0), (0.0, 0.0, 2.5)),
+    2: ((3.6, 2.6, 1.5), (0.0, 3.5, 2.0), (-3.6, 3.0, 3.0), (-3.6, 1.0, 2.5),
+        (0.0, 0.0, 2.5)),
+}
+
+# Riser centres (scenario 2); target sampling avoids them in both scenarios (authors' code).
+RISER_CENTRES = ((2.0, 2.0), (-2.0, 2.0), (-2.0, -2.0), (2.0, -2.0))
+RISER_RADIUS = 0.6
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """Configuration of `UAVNavEnv`; every field is a *default* a user may override."""
+
+    scenario: int = 2
+    """1: the empty arena; 2: the arena with four risers."""
+    task: Literal["nav", "waypoint"] = "nav"
+    """nav: one target per episode; waypoint: an ordered list of targets."""
+    wind: bool = True
+    """Ornstein-Uhlenbeck wind on (paper) or off."""
+    xml_path: str | None = None
+    """Custom MJCF scene; default: mjcf/scenario_<scenario>.xml."""
+
+    # Timing.
+    physics_dt: float = 0.01
+    """Physics time step in s (Gazebo's)."""
+    ctrl_dt: float = 0.2
+    """Control period in s (the paper's lidar runs at 5 Hz)."""
+    episode_length: int | None = None
+    """Time limit in control steps; None: 500 for nav (100 s), 2000 for waypoint (400 s)."""
+
+    # Action scaling (SPEC section 3).
+    max_speed: float = 0.25
+    """Forward speed range [0, max_speed] m/s."""
+    max_climb: float = 0.25
+    """Altitude velocity range [-max_climb, max_climb] m/s."""
+    max_dyaw: float = 0.25
+    """Yaw change per control period range [-max_dyaw, max_dyaw] rad."""
+
+    # Lidar.
+    num_beams: int = 20
+    """Beams over the 270 deg ring in the observation (20 of the 1080-beam scan)."""
+    lidar_fov_deg: float = 270.0
+    max_range: float = 10.0
+    """A miss reads max_range."""
+
+    # Reward and termination (SPEC section 4).
+    arrival_radius: float = 0.5
+    collision_range: float = 0.5
+    """Collision when the smallest lidar range is below this (authors' code: 0.6)."""
+    min_altitude: float = 0.2
+    max_altitude: float = 4.8
+    arrival_reward: float = 100.0
+    collision_reward: float = -10.0
+
+    # Start and targets.
+    start: tuple[float, float, float] = (0.0, 0.0, 2.5)
+    start_yaw: float = 0.0
+    random_start: bool = False
+    """Randomise start position (away from risers) and yaw; off in the paper."""
+    target_xy_range: float = 4.0
+    target_z_range: tuple[float, float] = (0.5, 4.0)
+    riser_clearance: float = 1.0
+    """Targets within this per-axis x-y distance of a riser centre are rejected."""
+    start_clearance: float = 1.0
+    """Targets within this 3-D distance of the start are rejected."""
+
+    # Wind (SPEC section 4).
+    wind_theta: float = 0.15
+    """OU mean reversion in 1/s."""
+    wind_sigma: float = 0.1
+    """OU diffusion in m/s/sqrt(s); the paper gives none, stationary std is sigma/sqrt(2 theta)."""
+    wind_max: float = 0.175
+    """Wind velocity clip per axis in m/s (70 % of the top speed)."""
+    wind_drag: float = 8.5
+    """Linear drag coefficient in N s/m: force = wind_drag * (air velocity - vehicle velocity).
+    Chosen so a hovering vehicle drifts at 0.085 m/s in a steady 0.175 m/s wind (SPEC: 0.05..0.12)."""
+
+    # Low-level controller (stands in for RotorS' Lee controller).
+    vel_gain: float = 4.7
+    """Velocity P gain in 1/s."""
+    att_freq: float = 12.0
+    """Roll/pitch attitude loop natural frequency in rad/s."""
+    yaw_freq: float = 4.0
+    """Yaw loop natural frequency in rad/s (yaw authority is small: 0.016 m drag constant)."""
+    max_tilt_deg: float = 30.0
+    """Commanded tilt limit."""
+
+    def __post_init__(self):
+        def fail(msg: str):
+            raise ValueError(msg)
+
+        if self.scenario not in SCENARIOS:
+            fail(f"unknown scenario {self.scenario!r}: choose one of {SCENARIOS}")
+        if self.task not in TASKS:
+            fail(f"unknown task {self.task!r}: choose one of {TASKS}")
+        for name in ("physics_dt", "ctrl_dt", "max_range", "arrival_radius", "wind_drag",
+                     "vel_gain", "att_freq", "yaw_freq", "max_speed", "max_climb", "max_dyaw"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                fail(f"{name} must be a positive number, got {value!r}")
+        for name in ("wind_theta", "wind_sigma", "wind_max", "collision_range"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                fail(f"{name} must be a non-negative number, got {value!r}")
+        if self.episode_length is not None and (
+            not isinstance(self.episode_length, int) or self.episode_length <= 0
+        ):
+            fail(f"episode_length must be a positive integer, got {self.episode_length!r}")
+        ratio = self.ctrl_dt / self.physics_dt
+        if abs(ratio - round(ratio)) > 1e-6:
+            fail(f"ctrl_dt ({self.ctrl_dt}) must be a whole multiple of physics_dt "
+                 f"({self.physics_dt})")
+        if not isinstance(self.num_beams, int) or self.num_beams < 1:
+            fail(f"num_beams must be a positive integer, got {self.num_beams!r}")
+        if not 0 < self.lidar_fov_deg <= 360:
+            fail(f"lidar_fov_deg must be in (0, 360], got {self.lidar_fov_deg!r}")
+        if not 0 <= self.min_altitude < self.max_altitude:
+            fail(f"need 0 <= min_altitude < max_altitude, got {self.min_altitude}, "
+                 f"{self.max_altitude}")
+        z_lo, z_hi = self.target_z_range
+        if not self.min_altitude <= z_lo < z_hi <= self.max_altitude:
+            fail(f"target_z_range {self.target_z_range} must lie inside the altitude limits")
+        if not 0 < self.target_xy_range < 4.9:
+            fail(f"target_xy_range must be in (0, 4.9), got {self.target_xy_range!r}")
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control step."""
+        return int(round(self.ctrl_dt / self.physics_dt))
+
+    @property
+    def time_limit(self) -> int:
+        """Episode time limit in control steps."""
+        if self.episode_length is not None:
+            return self.episode_length
+        return 500 if self.task == "nav" else 2000
+
+
+def make_config(scenario: int = 2, task: str = "nav", wind: bool = True, **overrides) -> EnvConfig:
+    """EnvConfig from keywords; an unknown keyword is a clear ValueError."""
+    known = {f.name for f in dataclasses.fields(EnvConfig)}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise ValueError(f"unknown environment option(s) {', '.join(unknown)}; known: "
+                         f"{', '.join(sorted(known))}")
+    return EnvConfig(scenario=scenario, task=task, wind=wind, **overrides)

@@ -1,0 +1,276 @@
+"""Mapless 3-D quadrotor navigation in MJX: the paper's two tasks in its two worlds.
+
+Pure `reset(rng) -> State` and `step(state, action) -> State` (brax's `Env` interface, in
+the style of mujoco_playground's `MjxEnv`). One control step: scale the action to a velocity
+and yaw set-point (SPEC section 3), run `substeps` physics steps of `mjx.step` under the
+low-level controller and the wind drag (`lax.scan`), advance the OU wind, scan the lidar,
+then reward and termination (SPEC section 4). Time limits, vectorisation and auto-reset are
+wrappers (`uavjax.envs.wrappers`).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+from brax.envs import base as brax_base
+from flax import struct
+from mujoco import mjx
+
+from uavjax.envs import controller, lidar, scene, wind
+from uavjax.envs.config import RISER_CENTRES, WAYPOINTS, EnvConfig
+
+# Candidates drawn per rejection-sampled target; P(all rejected) < 1e-17.
+_CANDIDATES = 32
+
+
+@struct.dataclass
+class State(brax_base.State):
+    """brax's State: `pipeline_state` (alias `data`) is the `mjx.Data`; `info` holds the
+    target, waypoint index, wind velocity, previous action and rng (and, once wrapped, the
+    episode step `steps` and `truncation`)."""
+
+    @property
+    def data(self) -> mjx.Data:
+        return self.pipeline_state
+
+
+def wrap_angle(a: jnp.ndarray) -> jnp.ndarray:
+    """Angle wrapped to [-pi, pi)."""
+    return (a + jnp.pi) % (2 * jnp.pi) - jnp.pi
+
+
+class UAVNavEnv(brax_base.Env):
+    """Quadrotor flying to targets with 20 lidar ranges and the target's relative position."""
+
+    def __init__(self, config: EnvConfig):
+        self.config = config
+        mj_model = scene.load_model(config.xml_path or scene.scene_path(config.scenario))
+        mj_model.opt.timestep = config.physics_dt
+        self._mj_model = mj_model
+        self._mjx_model = mjx.put_model(mj_model)
+        self._body = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, scene.BODY)
+        self._site = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SITE, scene.LIDAR_SITE)
+        joint = mj_model.body_jntadr[self._body]
+        self._qadr = int(mj_model.jnt_qposadr[joint])
+        self._dadr = int(mj_model.jnt_dofadr[joint])
+        self._ctrl = controller.make_controller_params(mj_model, self._body, config)
+        self._beams = lidar.beam_directions(config.num_beams, config.lidar_fov_deg)
+        self._waypoints = jnp.asarray(WAYPOINTS[config.scenario], jnp.float32)
+        self._num_targets = 1 if config.task == "nav" else len(WAYPOINTS[config.scenario])
+        self._data0 = mjx.make_data(self._mjx_model)
+
+    # brax Env interface -------------------------------------------------------------------
+    @property
+    def observation_size(self) -> int:
+        return self.config.num_beams + 6
+
+    @property
+    def action_size(self) -> int:
+        return 3
+
+    @property
+    def backend(self) -> str:
+        return "mjx"
+
+    @property
+    def dt(self) -> float:
+        """Control period in s."""
+        return self.config.ctrl_dt
+
+    @property
+    def episode_length(self) -> int:
+        """Time limit in control steps (applied by the episode wrapper)."""
+        return self.config.time_limit
+
+    @property
+    def mj_model(self) -> mujoco.MjModel:
+        return self._mj_model
+
+    @property
+    def mjx_model(self) -> mjx.Model:
+        return self._mjx_model
+
+    @property
+    def num_targets(self) -> int:
+        """Targets per episode: 1 (nav) or the scenario's waypoint count."""
+        return self._num_targets
+
+    # Vehicle state ------------------------------------------------------------------------
+    def position(self, data: mjx.Data) -> jnp.ndarray:
+        return data.qpos[self._qadr:self._qadr + 3]
+
+    def quaternion(self, data: mjx.Data) -> jnp.ndarray:
+        return data.qpos[self._qadr + 3:self._qadr + 7]
+
+    def velocity(self, data: mjx.Data) -> jnp.ndarray:
+        """World-frame linear velocity."""
+        return data.qvel[self._dadr:self._dadr + 3]
+
+    def scan(self, data: mjx.Data, num_beams: int | None = None) -> jnp.ndarray:
+        """Lidar ranges; `num_beams=1080` gives BUG2's full scan over the same field of view."""
+        beams = self._beams if num_beams is None else lidar.beam_directions(
+            num_beams, self.config.lidar_fov_deg)
+        return lidar.scan(self._mjx_model, data, self._site, self._body, beams,
+                          self.config.max_range)
+
+    # Reset --------------------------------------------------------------------------------
+    def reset(self, rng: jax.Array) -> State:
+        cfg = self.config
+        rng, k_start, k_target, k_wind = jax.random.split(rng, 4)
+        start, yaw = self._sample_start(k_start)
+        if cfg.task == "nav":
+            target = self._sample_target(k_target, start)
+        else:
+            target = self._waypoints[0]
+        quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
+        qpos = self._data0.qpos.at[self._qadr:self._qadr + 3].set(start)
+        qpos = qpos.at[self._qadr + 3:self._qadr + 7].set(quat)
+        data = mjx.kinematics(self._mjx_model, self._data0.replace(qpos=qpos))
+        w = (wind.initial(k_wind, cfg.wind_theta, cfg.wind_sigma, cfg.wind_max)
+             if cfg.wind else jnp.zeros(3))
+        prev_action = jnp.zeros(3)
+        ranges = self.scan(data)
+        obs = self._observe(data, ranges, target, prev_action)
+        zero = jnp.zeros(())
+        metrics = {
+            "reward/arrival": zero, "reward/collision": zero, "success": zero,
+            "collision": zero, "arrivals": zero, "distance": jnp.linalg.norm(target - start),
+            "nonfinite": zero,
+        }
+        info = {"target": target, "waypoint": jnp.zeros((), jnp.int32), "wind": w,
+                "prev_action": prev_action, "rng": rng}
+        return State(data, obs, zero, zero, metrics, info)
+
+    def _sample_start(self, rng: jax.Array) -> tuple[jnp.ndarray, jnp.ndarray]:
+        cfg = self.config
+        if not cfg.random_start:
+            return jnp.asarray(cfg.start, jnp.float32), jnp.asarray(cfg.start_yaw, jnp.float32)
+        k_pos, k_yaw = jax.random.split(rng)
+        # Away from risers and walls, at a safe altitude.
+        start = self._rejection_sample(k_pos, cfg.target_xy_range - 0.5, (1.5, 3.5), None)
+        return start, jax.random.uniform(k_yaw, (), minval=-jnp.pi, maxval=jnp.pi)
+
+    def _sample_target(self, rng: jax.Array, start: jnp.ndarray) -> jnp.ndarray:
+        cfg = self.config
+        return self._rejection_sample(rng, cfg.target_xy_range, cfg.target_z_range, start)
+
+    def _rejection_sample(self, rng, xy_range, z_range, start) -> jnp.ndarray:
+        """A uniform point off the risers' squares (and at least start_clearance from start)."""
+        cfg = self.config
+        k_xy, k_z = jax.random.split(rng)
+        xy = jax.random.uniform(k_xy, (_CANDIDATES, 2), minval=-xy_range, maxval=xy_range)
+        z = jax.random.uniform(k_z, (_CANDIDATES, 1), minval=z_range[0], maxval=z_range[1])
+        points = jnp.concatenate([xy, z], axis=1)
+        centres = jnp.asarray(RISER_CENTRES, jnp.float32)
+        near = jnp.all(jnp.abs(xy[:, None, :] - centres[None]) < cfg.riser_clearance, axis=-1)
+        ok = ~jnp.any(near, axis=1)
+        if start is not None:
+            ok &= jnp.linalg.norm(points - start, axis=1) >= cfg.start_clearance
+        return points[jnp.argmax(ok)]
+
+    # Step ---------------------------------------------------------------------------------
+    def command(self, action: jnp.ndarray) -> jnp.ndarray:
+        """Network action in [-1, 1]^3 -> (forward speed, climb rate, yaw change)."""
+        cfg = self.config
+        a = jnp.clip(action, -1.0, 1.0)
+        return jnp.array([(a[0] + 1) / 2 * cfg.max_speed, a[1] * cfg.max_climb,
+                          a[2] * cfg.max_dyaw])
+
+    def setpoint(self, data: mjx.Data, cmd: jnp.ndarray) -> tuple[jnp.ndarray, ...]:
+        """Command -> (world velocity set-point, start yaw, yaw rate) for the next period.
+
+        The yaw set-point ramps from the current yaw psi to psi + dpsi over the period, with
+        the matching yaw-rate feed-forward, so a held dpsi turns the vehicle dpsi per period.
+        """
+        yaw = controller.yaw_of(self.quaternion(data))
+        heading = yaw + cmd[2]
+        vel_sp = jnp.array([cmd[0] * jnp.cos(heading), cmd[0] * jnp.sin(heading), cmd[1]])
+        return vel_sp, yaw, cmd[2] / self.config.ctrl_dt
+
+    def physics(
+        self,
+        data: mjx.Data,
+        vel_sp: jnp.ndarray,
+        yaw_sp: jnp.ndarray,
+        yaw_rate: jnp.ndarray,
+        air: jnp.ndarray,
+    ) -> mjx.Data:
+        """One control period: `substeps` of controller + drag + `mjx.step`.
+
+        The yaw set-point at physics step k (1-based) is yaw_sp + k dt yaw_rate; `air` is
+        the wind velocity, constant over the period.
+        """
+        cfg, p, body = self.config, self._ctrl, self._body
+        times = cfg.physics_dt * jnp.arange(1, cfg.substeps + 1, dtype=jnp.float32)
+
+        def substep(d: mjx.Data, t: jnp.ndarray) -> tuple[mjx.Data, None]:
+            vel = self.velocity(d)
+            ang_vel = d.qvel[self._dadr + 3:self._dadr + 6]
+            ctrl = controller.rotor_thrusts(p, self.quaternion(d), vel, ang_vel, vel_sp,
+                                            yaw_sp + yaw_rate * t, yaw_rate)
+            drag = wind.drag_force(air, vel, cfg.wind_drag)
+            xfrc = d.xfrc_applied.at[body, :3].set(drag)
+            return mjx.step(self._mjx_model, d.replace(ctrl=ctrl, xfrc_applied=xfrc)), None
+
+        data, _ = jax.lax.scan(substep, data, times)
+        return data
+
+    def step(self, state: State, action: jax.Array) -> State:
+        cfg, info = self.config, state.info
+        cmd = self.command(action)
+        data = state.pipeline_state
+        data = self.physics(data, *self.setpoint(data, cmd), info["wind"])
+
+        rng, k_wind = jax.random.split(info["rng"])
+        air = info["wind"]
+        if cfg.wind:
+            air = wind.ou_step(air, k_wind, cfg.ctrl_dt, cfg.wind_theta, cfg.wind_sigma,
+                               cfg.wind_max)
+
+        ranges = self.scan(data)
+        pos = self.position(data)
+        dist = jnp.linalg.norm(info["target"] - pos)
+        collided = ((jnp.min(ranges) < cfg.collision_range) | (pos[2] < cfg.min_altitude)
+                    | (pos[2] > cfg.max_altitude))
+        arrived = (dist < cfg.arrival_radius) & ~collided
+        waypoint = info["waypoint"] + arrived.astype(jnp.int32)
+        completed = waypoint >= self._num_targets
+        if cfg.task == "nav":
+            target = info["target"]
+        else:
+            target = self._waypoints[jnp.minimum(waypoint, self._num_targets - 1)]
+
+        f32 = lambda x: jnp.asarray(x).astype(jnp.float32)  # noqa: E731
+        r_arrival = f32(jnp.where(arrived, cfg.arrival_reward, 0.0))
+        r_collision = f32(jnp.where(collided, cfg.collision_reward, 0.0))
+        obs = self._observe(data, ranges, target, cmd)
+        nonfinite = ~jnp.all(jnp.isfinite(obs))
+        obs = jnp.where(nonfinite, 0.0, obs)  # reported in metrics, ends the episode
+        done = collided | completed | nonfinite
+        metrics = {
+            "reward/arrival": r_arrival, "reward/collision": r_collision,
+            "success": f32(completed), "collision": f32(collided), "arrivals": f32(arrived),
+            "distance": dist, "nonfinite": f32(nonfinite),
+        }
+        info = {**info, "target": target, "waypoint": waypoint, "wind": air,
+                "prev_action": cmd, "rng": rng}
+        return state.replace(pipeline_state=data, obs=obs, reward=r_arrival + r_collision,
+                             done=f32(done), metrics=metrics, info=info)
+
+    def _observe(self, data, ranges, target, prev_action) -> jnp.ndarray:
+        """26 values: ranges, previous command, heading, elevation and distance to target."""
+        rel = target - self.position(data)
+        yaw = controller.yaw_of(self.quaternion(data))
+        heading = wrap_angle(jnp.arctan2(rel[1], rel[0]) - yaw)
+        horizontal = jnp.linalg.norm(rel[:2])
+        elevation = jnp.arctan2(rel[2], horizontal)
+        dist = jnp.linalg.norm(rel)
+        return jnp.concatenate([ranges, prev_action, jnp.stack([heading, elevation, dist])])
+
+
+def observation_names(num_beams: int = 20) -> list[str]:
+    """Names of the observation entries, in order."""
+    return ([f"lidar_{k}" for k in range(num_beams)]
+            + ["prev_speed", "prev_climb", "prev_dyaw", "heading", "elevation", "distance"])
+
