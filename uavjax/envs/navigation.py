@@ -249,6 +249,7 @@ class UAVNavEnv(brax_base.Env):
         obs = jnp.where(nonfinite, 0.0, obs)  # reported in metrics, ends the episode
         done = collided | completed | nonfinite
         metrics = {
+            **state.metrics,  # wrappers may keep entries of their own here
             "reward/arrival": r_arrival, "reward/collision": r_collision,
             "success": f32(completed), "collision": f32(collided), "arrivals": f32(arrived),
             "distance": dist, "nonfinite": f32(nonfinite),

@@ -1,0 +1,48 @@
+"""Shared command-line plumbing: one-line errors with exit code 2."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import NoReturn
+
+# Paper approach names -> (algorithm, network) (SPEC section 5).
+APPROACHES = {
+    "3DDC-D": ("td3", "lstm"),
+    "3DDC-S": ("sac", "lstm"),
+    "3DNDRL-D": ("ddpg", "mlp"),
+    "3DNDRL-S": ("sac", "mlp"),
+}
+ALGOS = ("td3", "sac", "ddpg")
+NETS = ("lstm", "mlp")
+
+
+def fail(prog: str, message: str) -> NoReturn:
+    print(f"{prog}: error: {message}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with a single-line error (no usage dump) and exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        fail(self.prog, message)
+
+
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def add_env_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", type=int, default=2, choices=(1, 2),
+                        help="1: empty arena; 2: four risers (default 2)")
+    parser.add_argument("--task", default="nav", choices=("nav", "waypoint"),
+                        help="nav: one target; waypoint: the scenario's list (default nav)")
+    parser.add_argument("--no-wind", action="store_true", help="turn the OU wind off")
+    parser.add_argument("--seed", type=int, default=0)
