@@ -131,3 +131,21 @@ def test_waypoints_advance_and_complete(scenario):
     end = j.step(place(j, out, wps[last], target=wps[last], waypoint=last), HOVER)
     assert float(end.reward) == 100.0 and float(end.done) == 1.0
     assert float(end.metrics["success"]) == 1.0 and int(end.info["waypoint"]) == len(wps)
+
+
+def test_auto_reset_is_a_full_reset_with_fresh_wind(windy2):
+    """A finished env restarts exactly as `reset` with its own next key: new target, new wind."""
+    env = wrap_for_training(windy2.env, episode_length=2)
+    s = jax.jit(env.reset)(jax.random.split(jax.random.PRNGKey(5), 3))
+    step = jax.jit(env.step)
+    s = step(s, jnp.tile(HOVER, (3, 1)))
+    rng_before = s.info["rng"]
+    s = step(s, jnp.tile(HOVER, (3, 1)))
+    np.testing.assert_array_equal(s.done, 1.0)
+    keys = jax.vmap(lambda k: jax.random.fold_in(jax.random.split(k)[0], 1))(rng_before)
+    fresh = jax.vmap(windy2.env.reset)(keys)
+    np.testing.assert_array_equal(s.info["rng"], fresh.info["rng"])
+    for key in ("target", "wind"):  # equal up to float32 rounding of another compilation
+        np.testing.assert_allclose(s.info[key], fresh.info[key], rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(s.obs, fresh.obs, rtol=1e-5, atol=1e-6)
+    assert len({tuple(np.asarray(w)) for w in s.info["wind"]}) == 3
