@@ -127,7 +127,7 @@ def rotor_thrusts(
     err = rot_d.T @ rot - rot.T @ rot_d
     e_rot = 0.5 * jnp.array([err[2, 1], err[0, 2], err[1, 0]])
     # Desired body rate: the yaw rate about the desired z axis, seen in the body frame.
-    ang_vel_d = rot.T @ (rot_d @ jnp.array([0.0, 0.0, 1.0])) * yaw_rate
+    ang_vel_d = (rot.T @ b3) * yaw_rate
     torque = p.inertia * (-p.att_kp * e_rot - p.att_kd * (ang_vel - ang_vel_d))
     torque = torque + jnp.cross(ang_vel, p.inertia * ang_vel)
     # Yaw has the least authority: clip it to what the rotors can give at this thrust, with

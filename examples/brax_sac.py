@@ -1,0 +1,57 @@
+"""brax's own SAC (MLP) on the uavjax environment: a learnability check, not a paper approach.
+
+    python examples/brax_sac.py --scenario 1 --no-wind --total-steps 300000 --seed 0
+
+Prints the periodic deterministic evaluation (64 episodes) with the wall-clock time.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+
+from uavjax import cli
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = cli.Parser(prog="examples/brax_sac.py", description=__doc__.splitlines()[0])
+    cli.add_env_arguments(parser)
+    parser.add_argument("--total-steps", type=cli.positive_int, default=300_000)
+    parser.add_argument("--episode-length", type=cli.positive_int, default=150)
+    parser.add_argument("--num-envs", type=cli.positive_int, default=64)
+    parser.add_argument("--num-evals", type=cli.positive_int, default=6)
+    args = parser.parse_args(argv)
+
+    from brax.training.agents.sac import networks as sac_networks
+    from brax.training.agents.sac import train as sac
+
+    import uavjax.envs as envs
+
+    try:
+        env = envs.make(scenario=args.scenario, task=args.task, wind=not args.no_wind,
+                        episode_length=args.episode_length)
+    except ValueError as err:
+        cli.fail(parser.prog, str(err))
+    start = time.time()
+
+    def progress(step, m):
+        print(f"{time.time() - start:6.0f} s  env steps {step:>8}  "
+              f"eval reward {float(m['eval/episode_reward']):6.1f}  "
+              f"success {float(m['eval/episode_success']):.2f}  "
+              f"collision {float(m['eval/episode_collision']):.2f}", flush=True)
+
+    sac.train(
+        environment=env, num_timesteps=args.total_steps, episode_length=args.episode_length,
+        wrap_env_fn=envs.wrap_for_training, num_envs=args.num_envs,
+        num_eval_envs=args.num_envs, batch_size=256, min_replay_size=2048,
+        max_replay_size=args.total_steps, grad_updates_per_step=8,
+        num_evals=args.num_evals, discounting=0.99, learning_rate=3e-4,
+        seed=args.seed, deterministic_eval=True,
+        network_factory=functools.partial(sac_networks.make_sac_networks,
+                                          hidden_layer_sizes=(256, 256)),
+        progress_fn=progress)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
