@@ -26,12 +26,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.approach:
         args.algo, args.net = cli.APPROACHES[args.approach]
 
-    import uavjax.envs as envs  # after parsing: --help and bad input stay instant
-
-    try:
-        env = envs.make(scenario=args.scenario, task=args.task, wind=not args.no_wind)
-    except ValueError as err:
-        cli.fail(parser.prog, str(err))
+    env = cli.make_env(parser.prog, args)
     print(f"train.py: the {args.algo} learner is not implemented yet (open issue: recurrent "
           "TD3/SAC and the DDPG/SAC-MLP baselines); nothing was trained.")
     print(f"The environment is ready: scenario {env.config.scenario}, task {env.config.task}, "

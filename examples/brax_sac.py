@@ -27,11 +27,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import uavjax.envs as envs
 
-    try:
-        env = envs.make(scenario=args.scenario, task=args.task, wind=not args.no_wind,
-                        episode_length=args.episode_length)
-    except ValueError as err:
-        cli.fail(parser.prog, str(err))
+    env = cli.make_env(parser.prog, args, episode_length=args.episode_length)
     start = time.time()
 
     def progress(step, m):

@@ -51,7 +51,8 @@ def bench_env(num_envs: int, steps: int, scenario: int, repeats: int) -> dict:
     t_rollout = _timed(rollout, state, key, repeats=repeats) / steps
     data = state.pipeline_state
     mx, substeps = env.mjx_model, env.config.substeps
-    hover = jnp.full((num_envs, env.mj_model.nu), env._ctrl.mass * env._ctrl.gravity / 4)
+    p = env.controller_params
+    hover = jnp.full((num_envs, env.mj_model.nu), p.mass * p.gravity / 4)
 
     @jax.jit
     def physics_only(data):

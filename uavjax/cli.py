@@ -46,3 +46,14 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
                         help="nav: one target; waypoint: the scenario's list (default nav)")
     parser.add_argument("--no-wind", action="store_true", help="turn the OU wind off")
     parser.add_argument("--seed", type=int, default=0)
+
+
+def make_env(prog: str, args: argparse.Namespace, **overrides):
+    """The env named by `add_env_arguments`' options; a bad value exits with one line."""
+    import uavjax.envs as envs  # imported late: --help and bad input stay instant
+
+    try:
+        return envs.make(scenario=args.scenario, task=args.task, wind=not args.no_wind,
+                         **overrides)
+    except ValueError as err:
+        fail(prog, str(err))

@@ -92,6 +92,11 @@ class UAVNavEnv(brax_base.Env):
         return self._mjx_model
 
     @property
+    def controller_params(self) -> controller.ControllerParams:
+        """Constants of the low-level controller (mass, gains, mixer), derived from the model."""
+        return self._ctrl
+
+    @property
     def num_targets(self) -> int:
         """Targets per episode: 1 (nav) or the scenario's waypoint count."""
         return self._num_targets
