@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from typing import NoReturn
 
@@ -15,6 +16,19 @@ APPROACHES = {
 }
 ALGOS = ("td3", "sac", "ddpg")
 NETS = ("lstm", "mlp")
+
+
+def enable_compilation_cache() -> None:
+    """Persistent JAX compilation cache ($UAVJAX_JAX_CACHE, default ~/.cache/uavjax/jax):
+    the second run of a command skips most of its compile time."""
+    import os
+
+    import jax
+
+    path = os.environ.get("UAVJAX_JAX_CACHE",
+                          os.path.join(os.path.expanduser("~"), ".cache", "uavjax", "jax"))
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
 def fail(prog: str, message: str) -> NoReturn:
@@ -39,13 +53,35 @@ def positive_int(text: str) -> int:
     return value
 
 
-def add_env_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", type=int, default=2, choices=(1, 2),
+def non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {value}")
+    return value
+
+
+def finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def add_env_arguments(parser: argparse.ArgumentParser, defaults: bool = True) -> None:
+    """--scenario, --task, --no-wind, --seed; `defaults=False` leaves unset options None."""
+    pick = lambda value: value if defaults else None  # noqa: E731
+    parser.add_argument("--scenario", type=int, default=pick(2), choices=(1, 2),
                         help="1: empty arena; 2: four risers (default 2)")
-    parser.add_argument("--task", default="nav", choices=("nav", "waypoint"),
+    parser.add_argument("--task", default=pick("nav"), choices=("nav", "waypoint"),
                         help="nav: one target; waypoint: the scenario's list (default nav)")
     parser.add_argument("--no-wind", action="store_true", help="turn the OU wind off")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=pick(0), help="default 0")
 
 
 def make_env(prog: str, args: argparse.Namespace, **overrides):

@@ -1,0 +1,205 @@
+"""Learner pieces without the env: sequence unroll and carry resets, bootstrapping, the
+updates of every algorithm x net on synthetic data, config validation."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import uavjax.envs as envs
+from uavjax.agents.config import TrainConfig
+from uavjax.agents.learner import make_agent
+from uavjax.agents.replay import Transition, make_buffer, unroll
+
+ENV = envs.make_config(scenario=1, wind=False)
+OBS = ENV.num_beams + 6
+
+
+def agent_for(algo, net, **kw):
+    cfg = TrainConfig(algo=algo, net=net, mlp_hidden=32, batch_size=16, **kw).resolve()
+    return make_agent(cfg, ENV, OBS)
+
+
+def sequences(key, batch, length, first=None, terminal=None, carry=None):
+    k1, k2, k3, k4 = jax.random.split(key, 4)
+    zeros = jnp.zeros((batch, length))
+    return Transition(
+        obs=jax.random.uniform(k1, (batch, length, OBS), minval=0.0, maxval=5.0),
+        action=jax.random.uniform(k2, (batch, length, 3), minval=-1, maxval=1),
+        reward=jax.random.choice(k3, jnp.array([0.0, 100.0, -10.0]), (batch, length)),
+        terminal=zeros if terminal is None else terminal,
+        next_obs=jax.random.uniform(k4, (batch, length, OBS), minval=0.0, maxval=5.0),
+        first=zeros if first is None else first,
+        carry=carry if carry is not None else (
+            jnp.full((batch, length, 32), 0.3), jnp.full((batch, length, 32), -0.2)))
+
+
+def reference_unroll(agent, params, seq, burn_in):
+    """Step by step in Python: start from the stored carry, zero it at every `first`."""
+    outs = []
+    for b in range(seq.obs.shape[0]):
+        carry = jax.tree.map(lambda c: c[b, 0], seq.carry)
+        row = []
+        for t in range(seq.obs.shape[1]):
+            if seq.first[b, t] > 0:
+                carry = agent.initial_carry()
+            out, carry = agent.actor.apply(params, seq.obs[b, t], carry)
+            row.append(out)
+        outs.append(jnp.stack(row)[burn_in:])
+    return jnp.stack(outs)
+
+
+def test_unroll_matches_step_by_step_and_resets_at_episode_start():
+    agent = agent_for("td3", "lstm", seq_len=6, burn_in=3)
+    params, _ = agent.init(jax.random.PRNGKey(0))
+    first = jnp.zeros((3, 9)).at[0, 5].set(1).at[1, 1].set(1).at[1, 7].set(1)
+    seq = sequences(jax.random.PRNGKey(1), 3, 9, first=first)
+    out, _ = unroll(agent.actor.apply, params.actor, seq, 3, False, True)
+    np.testing.assert_allclose(out, reference_unroll(agent, params.actor, seq, 3), atol=1e-5)
+
+    # Nothing before an episode start leaks past it: change the earlier steps and the
+    # stored carry, and the outputs from the start on stay the same.
+    other = sequences(jax.random.PRNGKey(2), 3, 9, first=first,
+                      carry=(jnp.ones((3, 9, 32)), jnp.ones((3, 9, 32))))
+    mixed = seq.replace(obs=seq.obs.at[0, :5].set(other.obs[0, :5]).at[1, :1].set(
+        other.obs[1, :1]), carry=other.carry)
+    out2, _ = unroll(agent.actor.apply, params.actor, mixed, 3, False, True)
+    np.testing.assert_allclose(out2[0, 5 - 3:], out[0, 5 - 3:], atol=1e-6)
+    np.testing.assert_allclose(out2[1], out[1], atol=1e-6)
+    # ... while a sequence without a start does depend on its stored carry.
+    assert not np.allclose(out2[2], out[2], atol=1e-4)
+
+
+def test_next_output_continues_the_episode_history():
+    """The output at next_obs uses the carry after obs, even at an episode's last step."""
+    agent = agent_for("td3", "lstm", seq_len=4, burn_in=0)
+    params, _ = agent.init(jax.random.PRNGKey(0))
+    first = jnp.zeros((1, 4)).at[0, 2].set(1)
+    seq = sequences(jax.random.PRNGKey(3), 1, 4, first=first)
+    _, next_out = unroll(agent.actor.apply, params.actor, seq, 0, False, True)
+    carry = jax.tree.map(lambda c: c[0, 0], seq.carry)
+    for t in range(2):
+        _, carry = agent.actor.apply(params.actor, seq.obs[0, t], carry)
+    expected, _ = agent.actor.apply(params.actor, seq.next_obs[0, 1], carry)
+    np.testing.assert_allclose(next_out[0, 1], expected, atol=1e-5)
+
+
+def test_memoryless_lstm_ignores_history():
+    agent = agent_for("td3", "lstm", seq_len=1)
+    assert agent.config.memoryless and agent.config.burn_in == 0
+    params, _ = agent.init(jax.random.PRNGKey(0))
+    seq = sequences(jax.random.PRNGKey(4), 4, 1)
+    out, _ = unroll(agent.actor.apply, params.actor, seq, 0, True, True)
+    zero_carry = agent.initial_carry()
+    expected = jnp.stack([agent.actor.apply(params.actor, seq.obs[b, 0], zero_carry)[0]
+                          for b in range(4)])
+    np.testing.assert_allclose(out[:, 0], expected, atol=1e-5)
+    # Acting is memoryless too.
+    obs = seq.obs[:, 0]
+    a1, _ = agent.act(params.actor, obs, (jnp.ones((4, 32)),) * 2, jax.random.PRNGKey(0), False)
+    a2, _ = agent.act(params.actor, obs, agent.initial_carry((4,)), jax.random.PRNGKey(0), False)
+    np.testing.assert_allclose(a1, a2, atol=1e-6)
+
+
+def test_buffer_samples_contiguous_steps_of_one_env():
+    """Sampled sequences are consecutive steps of one env (their `first` flags then reset
+    the carry): encode (env, time) in the observation and read it back."""
+    num_envs, length = 3, 5
+    buffer = make_buffer(num_envs, num_envs * 20, 8, length)
+    agent = agent_for("td3", "lstm", seq_len=5, burn_in=0)
+    example = jax.tree.map(lambda x: x[0, 0], sequences(jax.random.PRNGKey(0), 1, 1))
+    state = buffer.init(example)
+    for t in range(30):  # wraps around the 20-step ring
+        step = jax.tree.map(lambda x: jnp.broadcast_to(x, (num_envs, 1) + x.shape), example)
+        obs = jnp.zeros((num_envs, 1, OBS)).at[:, 0, 0].set(jnp.arange(num_envs))
+        step = step.replace(obs=obs.at[:, 0, 1].set(t))
+        state = buffer.add(state, step)
+    del agent
+    for k in range(5):
+        seq = buffer.sample(state, jax.random.PRNGKey(k)).experience
+        env_id, time = seq.obs[..., 0], seq.obs[..., 1]
+        assert np.all(env_id == env_id[:, :1])
+        assert np.all(np.diff(time, axis=1) == 1)
+        assert np.all(time >= 10)  # only the 20 newest steps survive
+
+
+@pytest.mark.parametrize("algo", ["td3", "sac", "ddpg"])
+def test_terminal_steps_do_not_bootstrap_truncated_ones_do(algo):
+    agent = agent_for(algo, "lstm", seq_len=4, burn_in=2)
+    params, _ = agent.init(jax.random.PRNGKey(0))
+    key = jax.random.PRNGKey(5)
+
+    def loss(seq):
+        train = jax.tree.map(lambda x: x[:, 2:], seq)
+        return agent._critic_loss(params.critic, params, seq, train, key)[0]
+
+    for terminal, bootstraps in ((1.0, False), (0.0, True)):
+        seq = sequences(jax.random.PRNGKey(6), 4, 6, terminal=jnp.full((4, 6), terminal))
+        moved = seq.replace(next_obs=seq.next_obs + 3.0)
+        assert (abs(float(loss(seq)) - float(loss(moved))) > 1e-6) == bootstraps
+
+
+@pytest.mark.parametrize("algo, net", [("td3", "lstm"), ("sac", "lstm"), ("ddpg", "mlp"),
+                                       ("sac", "mlp"), ("td3", "mlp"), ("ddpg", "lstm")])
+def test_updates_stay_finite_and_fit_the_critic(algo, net):
+    """300 updates on a fixed batch of synthetic sequences: finite losses and parameters,
+    the critic loss falls, the target nets move towards the online ones."""
+    agent = agent_for(algo, net, seq_len=None)
+    cfg = agent.config
+    params, opt = agent.init(jax.random.PRNGKey(0))
+    nseq = cfg.batch_size // cfg.seq_len
+    seq = sequences(jax.random.PRNGKey(7), nseq, cfg.sample_length,
+                    terminal=jnp.zeros((nseq, cfg.sample_length)).at[:, -1].set(1.0),
+                    carry=None if net == "lstm" else ())
+
+    @jax.jit
+    def run(params, opt):
+        def body(c, k):
+            params, opt, i = c
+            params, opt, m = agent.update(params, opt, seq, k, i)
+            return (params, opt, i + 1), m
+        (params, opt, _), m = jax.lax.scan(body, (params, opt, jnp.int32(0)),
+                                           jax.random.split(jax.random.PRNGKey(8), 300))
+        return params, m
+
+    new, m = run(params, opt)
+    for value in jax.tree.leaves((new, m)):
+        assert np.all(np.isfinite(value))
+    assert float(m["critic_loss"][-20:].mean()) < 0.5 * float(m["critic_loss"][:20].mean())
+    moved = jax.tree.map(lambda a, b: float(jnp.abs(a - b).max()), new.target_critic,
+                         params.target_critic)
+    assert max(jax.tree.leaves(moved)) > 0
+    if algo == "sac":
+        assert float(m["alpha"][-1]) != pytest.approx(cfg.init_alpha)
+
+
+@pytest.mark.parametrize("kw, message", [
+    (dict(algo="ppo"), "unknown algorithm"),
+    (dict(net="gru"), "unknown network"),
+    (dict(net="mlp", seq_len=8), "--seq-len applies to the lstm"),
+    (dict(seq_len=3, batch_size=256), "multiple of seq_len"),
+    (dict(seq_len=1, burn_in=2), "burn_in needs seq_len > 1"),
+    (dict(num_envs=64, buffer_size=256), "holds fewer than"),
+    (dict(gamma=1.0), "gamma must be in"),
+    (dict(total_steps=0), "total_steps must be a positive integer"),
+])
+def test_config_rejects_bad_values(kw, message):
+    with pytest.raises(ValueError, match=message):
+        TrainConfig(**kw).resolve()
+
+
+def test_config_defaults_follow_the_paper():
+    td3 = TrainConfig(algo="td3").resolve()
+    assert (td3.net, td3.seq_len, td3.burn_in, td3.lstm_size) == ("lstm", 8, 4, 32)
+    assert (td3.gamma, td3.batch_size, td3.actor_lr, td3.policy_delay) == (0.99, 256, 3e-4, 2)
+    assert (td3.policy_noise, td3.noise_clip, TrainConfig().target_entropy) == (0.2, 0.5, -3.0)
+    ddpg = TrainConfig(algo="ddpg").resolve()
+    assert (ddpg.net, ddpg.seq_len, ddpg.burn_in) == ("mlp", 1, 0)
+    agent = make_agent(ddpg, ENV, OBS)
+    assert agent.critic.heads == 1 and agent.critic.hidden == (512,) * 3
+    assert agent.actor.hidden == (512,) * 3
+    sac = make_agent(TrainConfig(algo="sac").resolve(), ENV, OBS)
+    assert sac.critic.heads == 2 and sac.critic.hidden == (512, 512) and sac.actor.out == 6
+    assert dataclasses.asdict(TrainConfig.from_json(td3.to_json())) == dataclasses.asdict(td3)

@@ -1,0 +1,165 @@
+"""Every hyper-parameter of training in one validated, JSON-serialisable dataclass.
+
+`train.py` exposes each field as `--field-name`; `TrainConfig.help(name)` is its text.
+Counts of steps are transitions (env steps summed over the parallel envs), as in brax.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+ALGOS = ("td3", "sac", "ddpg")
+NETS = ("lstm", "mlp")
+
+
+def _f(default: Any, help: str, **kw) -> Any:  # noqa: A002
+    return dataclasses.field(default=default, metadata={"help": help}, **kw)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Training configuration; `resolve()` fills the defaults that depend on algo and net."""
+
+    algo: str = _f("td3", "td3 (3DDC-D), sac (3DDC-S / 3DNDRL-S) or ddpg (3DNDRL-D)")
+    net: str | None = _f(None, "actor network, lstm or mlp; default lstm (td3, sac), mlp (ddpg)")
+    seq_len: int | None = _f(None, "replayed sequence length L (lstm; 1 = the authors' "
+                             "memoryless LSTM); default 8 for lstm, 1 for mlp")
+    burn_in: int | None = _f(None, "steps before each sequence that only warm the LSTM state; "
+                             "default 4 for lstm with L > 1, else 0")
+
+    # Environment (SPEC sections 1-4).
+    scenario: int = _f(2, "1: empty arena; 2: four risers")
+    task: str = _f("nav", "nav (one target) or waypoint")
+    wind: bool = _f(True, "OU wind on (paper) or off")
+    episode_length: int | None = _f(None, "time limit in control steps; default: the task's")
+    env_overrides: dict = dataclasses.field(
+        default_factory=dict, metadata={"help": "other EnvConfig fields (API only)"})
+
+    # Sizes.
+    seed: int = _f(0, "seed of everything (same seed, same numbers on CPU)")
+    total_steps: int = _f(3_000_000, "transitions to collect")
+    num_envs: int = _f(64, "parallel envs")
+    chunk_steps: int = _f(25, "vectorised env steps per jitted call (progress bar period)")
+    updates_per_step: int = _f(4, "gradient updates per vectorised env step")
+    batch_size: int = _f(256, "transitions per gradient update (sequences x L)")
+    buffer_size: int = _f(500_000, "replay capacity in transitions")
+    learning_starts: int = _f(10_000, "transitions of uniform random actions before learning")
+
+    # Optimisation (authors' code: Adam 3e-4, batch 256, gamma 0.99).
+    actor_lr: float = _f(3e-4, "Adam learning rate of the actor")
+    critic_lr: float = _f(3e-4, "Adam learning rate of the critic")
+    gamma: float = _f(0.99, "discount")
+    tau: float = _f(0.005, "target network step size (optax.incremental_update)")
+    policy_delay: int = _f(2, "td3: critic updates per actor and target update")
+    policy_noise: float = _f(0.2, "td3: target policy smoothing noise std")
+    noise_clip: float = _f(0.5, "td3: target policy smoothing clip")
+    expl_noise: float = _f(0.1, "td3/ddpg: Gaussian exploration noise std")
+    alpha_lr: float = _f(3e-4, "sac: learning rate of the entropy temperature")
+    init_alpha: float = _f(0.1, "sac: initial entropy temperature")
+    target_entropy: float = _f(-3.0, "sac: target entropy")
+
+    # Networks.
+    lstm_size: int = _f(32, "LSTM cells of the lstm actor")
+    mlp_hidden: int = _f(512, "width of the MLP layers (actor 3 layers; critic 2 beside an "
+                         "lstm actor, 3 beside an mlp one)")
+
+    # Evaluation and logging.
+    eval_every: int = _f(100_000, "transitions between evaluations, logs and checkpoints")
+    eval_episodes: int = _f(64, "deterministic evaluation episodes (a fixed seeded set)")
+
+    @staticmethod
+    def help(name: str) -> str:
+        return {f.name: f.metadata.get("help", "") for f in dataclasses.fields(TrainConfig)}[name]
+
+    def resolve(self) -> "TrainConfig":
+        """Fill algo/net-dependent defaults and validate; one-line ValueError on bad values."""
+        if self.algo not in ALGOS:
+            raise ValueError(f"unknown algorithm {self.algo!r}: choose one of {ALGOS}")
+        net = self.net or ("mlp" if self.algo == "ddpg" else "lstm")
+        if net not in NETS:
+            raise ValueError(f"unknown network {net!r}: choose one of {NETS}")
+        seq_len = self.seq_len if self.seq_len is not None else (8 if net == "lstm" else 1)
+        if net == "mlp" and seq_len != 1:
+            raise ValueError("--seq-len applies to the lstm actor; an mlp replays single "
+                             "transitions")
+        burn_in = self.burn_in
+        if burn_in is None:
+            burn_in = 4 if net == "lstm" and seq_len > 1 else 0
+        cfg = dataclasses.replace(self, net=net, seq_len=seq_len, burn_in=burn_in)
+        cfg._validate()
+        return cfg
+
+    @property
+    def memoryless(self) -> bool:
+        """An LSTM fed one step at a time from a zero state (the authors' use)."""
+        return self.net == "lstm" and self.seq_len == 1
+
+    @property
+    def sample_length(self) -> int:
+        """Steps per replayed sequence: burn-in + L."""
+        return self.burn_in + self.seq_len
+
+    @property
+    def steps_per_chunk(self) -> int:
+        return self.num_envs * self.chunk_steps
+
+    @property
+    def num_chunks(self) -> int:
+        return max(1, math.ceil(self.total_steps / self.steps_per_chunk))
+
+    @property
+    def chunks_per_eval(self) -> int:
+        return max(1, math.ceil(self.eval_every / self.steps_per_chunk))
+
+    def _validate(self) -> None:
+        positive = ("total_steps", "num_envs", "chunk_steps", "batch_size", "buffer_size",
+                    "policy_delay", "lstm_size", "mlp_hidden", "eval_every", "eval_episodes",
+                    "seq_len")
+        for name in positive:
+            value = getattr(self, name)
+            if not isinstance(value, int) or value <= 0:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        for name in ("updates_per_step", "learning_starts", "burn_in"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 0:
+                raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
+        for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        if not 0 <= self.gamma < 1:
+            raise ValueError(f"gamma must be in [0, 1), got {self.gamma!r}")
+        if not 0 < self.tau <= 1:
+            raise ValueError(f"tau must be in (0, 1], got {self.tau!r}")
+        for name in ("policy_noise", "noise_clip", "expl_noise"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be non-negative, got {getattr(self, name)!r}")
+        if self.batch_size % self.seq_len:
+            raise ValueError(f"batch_size ({self.batch_size}) must be a multiple of seq_len "
+                             f"({self.seq_len})")
+        if self.memoryless and self.burn_in:
+            raise ValueError("burn_in needs seq_len > 1 (seq_len 1 is the memoryless LSTM)")
+        if self.buffer_size // self.num_envs < self.sample_length + 1:
+            raise ValueError(f"buffer_size ({self.buffer_size}) holds fewer than "
+                             f"{self.sample_length + 1} steps per env at {self.num_envs} envs")
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @staticmethod
+    def from_json(data: dict) -> "TrainConfig":
+        known = {f.name for f in dataclasses.fields(TrainConfig)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown training option(s) in config: {', '.join(unknown)}")
+        return TrainConfig(**data).resolve()
+
+    def env_kwargs(self) -> dict:
+        """Keyword arguments of `uavjax.envs.make` for this run."""
+        overrides = {k: tuple(v) if isinstance(v, list) else v
+                     for k, v in self.env_overrides.items()}  # JSON turns tuples into lists
+        kw = dict(scenario=self.scenario, task=self.task, wind=self.wind, **overrides)
+        if self.episode_length is not None:
+            kw["episode_length"] = self.episode_length
+        return kw

@@ -1,0 +1,214 @@
+"""TD3, SAC and DDPG updates over replayed sequences (SPEC section 5).
+
+- td3: twin critics, clipped double-Q target, target policy smoothing, actor and target
+  updates every `policy_delay` critic updates, deterministic tanh actor.
+- sac: twin critics, tanh-Gaussian actor (brax's `NormalTanhDistribution`), automatic
+  entropy temperature towards `target_entropy`, target critic only.
+- ddpg: one critic, target actor and critic, deterministic tanh actor.
+
+Losses are averaged over the L steps after the burn-in of every sampled sequence. Terminal
+steps (arrival, collision) do not bootstrap; truncated ones (time limit) do, from the true
+final observation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import optax
+from brax.training.distribution import NormalTanhDistribution
+from flax import struct
+
+from uavjax.agents.config import TrainConfig
+from uavjax.agents.networks import Actor, Carry, Critic, obs_scale
+from uavjax.agents.replay import Transition, unroll
+from uavjax.envs.config import EnvConfig
+
+Params = Any
+
+
+@struct.dataclass
+class AgentParams:
+    actor: Params
+    critic: Params
+    target_actor: Params
+    target_critic: Params
+    log_alpha: jnp.ndarray
+
+
+@struct.dataclass
+class AgentOptState:
+    actor: optax.OptState
+    critic: optax.OptState
+    alpha: optax.OptState
+
+
+@dataclasses.dataclass(frozen=True)
+class Agent:
+    """The networks of one algorithm and its pure act/update functions."""
+
+    config: TrainConfig
+    actor: Actor
+    critic: Critic
+    obs_size: int
+    action_size: int = 3
+
+    @property
+    def stochastic(self) -> bool:
+        return self.config.algo == "sac"
+
+    @property
+    def distribution(self) -> NormalTanhDistribution:
+        return NormalTanhDistribution(event_size=self.action_size)
+
+    def initial_carry(self, batch_shape: tuple[int, ...] = ()) -> Carry:
+        return self.actor.initial_carry(batch_shape)
+
+    # Initialisation -----------------------------------------------------------------------
+    def init(self, key: jax.Array) -> tuple[AgentParams, AgentOptState]:
+        k_actor, k_critic = jax.random.split(key)
+        obs = jnp.zeros((self.obs_size,))
+        actor = self.actor.init(k_actor, obs, self.initial_carry())
+        critic = self.critic.init(k_critic, obs, jnp.zeros((self.action_size,)))
+        params = AgentParams(actor=actor, critic=critic, target_actor=actor,
+                             target_critic=critic,
+                             log_alpha=jnp.log(jnp.asarray(self.config.init_alpha)))
+        opt = AgentOptState(actor=self._actor_opt.init(actor),
+                            critic=self._critic_opt.init(critic),
+                            alpha=self._alpha_opt.init(params.log_alpha))
+        return params, opt
+
+    @property
+    def _actor_opt(self) -> optax.GradientTransformation:
+        return optax.adam(self.config.actor_lr)
+
+    @property
+    def _critic_opt(self) -> optax.GradientTransformation:
+        return optax.adam(self.config.critic_lr)
+
+    @property
+    def _alpha_opt(self) -> optax.GradientTransformation:
+        return optax.adam(self.config.alpha_lr)
+
+    # Acting -------------------------------------------------------------------------------
+    def act(self, actor_params: Params, obs: jnp.ndarray, carry: Carry, key: jax.Array,
+            explore: bool) -> tuple[jnp.ndarray, Carry]:
+        """Action in [-1, 1]^3 and the next carry; `explore` adds the algorithm's noise."""
+        if self.config.memoryless:
+            carry = self.initial_carry(obs.shape[:-1])
+        out, carry = self.actor.apply(actor_params, obs, carry)
+        if self.stochastic:
+            dist = self.distribution
+            action = dist.sample(out, key) if explore else dist.mode(out)
+        else:
+            action = jnp.tanh(out)
+            if explore:
+                noise = self.config.expl_noise * jax.random.normal(key, action.shape)
+                action = jnp.clip(action + noise, -1.0, 1.0)
+        return action, carry
+
+    # Learning -----------------------------------------------------------------------------
+    def _unroll(self, actor_params: Params, seq: Transition):
+        cfg = self.config
+        return unroll(self.actor.apply, actor_params, seq, cfg.burn_in, cfg.memoryless,
+                      cfg.net == "lstm")
+
+    def update(self, params: AgentParams, opt: AgentOptState, seq: Transition,
+               key: jax.Array, step: jnp.ndarray):
+        """One critic update and, every `policy_delay` steps (td3), an actor + target update.
+
+        `seq` holds (B, burn-in + L) steps. Returns new params, optimiser state and metrics.
+        """
+        cfg = self.config
+        k_critic, k_actor = jax.random.split(key)
+        train = jax.tree.map(lambda x: x[:, cfg.burn_in:], seq)  # the steps with a loss
+        (critic_loss, q), grads = jax.value_and_grad(self._critic_loss, has_aux=True)(
+            params.critic, params, seq, train, k_critic)
+        updates, critic_opt = self._critic_opt.update(grads, opt.critic)
+        params = params.replace(critic=optax.apply_updates(params.critic, updates))
+        opt = opt.replace(critic=critic_opt)
+
+        delay = cfg.policy_delay if cfg.algo == "td3" else 1
+
+        def actor_step(args):
+            params, opt = args
+            (actor_loss, log_prob), grads = jax.value_and_grad(self._actor_loss, has_aux=True)(
+                params.actor, params, seq, train, k_actor)
+            updates, actor_opt = self._actor_opt.update(grads, opt.actor)
+            actor = optax.apply_updates(params.actor, updates)
+            log_alpha, alpha_opt = params.log_alpha, opt.alpha
+            if self.stochastic:  # automatic entropy temperature (SAC)
+                alpha_grad = jax.grad(
+                    lambda la: -jnp.mean(la * (log_prob + cfg.target_entropy)))(log_alpha)
+                updates, alpha_opt = self._alpha_opt.update(alpha_grad, opt.alpha)
+                log_alpha = optax.apply_updates(log_alpha, updates)
+            target_critic = optax.incremental_update(params.critic, params.target_critic,
+                                                     cfg.tau)
+            target_actor = (params.target_actor if self.stochastic else
+                            optax.incremental_update(actor, params.target_actor, cfg.tau))
+            params = params.replace(actor=actor, log_alpha=log_alpha, target_actor=target_actor,
+                                    target_critic=target_critic)
+            opt = opt.replace(actor=actor_opt, alpha=alpha_opt)
+            return (params, opt), actor_loss
+
+        def skip(args):
+            return args, jnp.zeros(())
+
+        (params, opt), actor_loss = jax.lax.cond(step % delay == 0, actor_step, skip,
+                                                 (params, opt))
+        metrics = {"critic_loss": critic_loss, "actor_loss": actor_loss, "q": q,
+                   "alpha": jnp.exp(params.log_alpha)}
+        return params, opt, metrics
+
+    def _critic_loss(self, critic_params, params: AgentParams, seq, train, key):
+        cfg = self.config
+        alpha = jnp.exp(params.log_alpha)
+        if self.stochastic:
+            _, next_out = self._unroll(params.actor, seq)
+            dist = self.distribution
+            raw = dist.sample_no_postprocessing(next_out, key)
+            next_action = dist.postprocess(raw)
+            entropy_term = -alpha * dist.log_prob(next_out, raw)
+        else:
+            _, next_out = self._unroll(params.target_actor, seq)
+            next_action = jnp.tanh(next_out)
+            if cfg.algo == "td3":  # target policy smoothing
+                noise = jnp.clip(cfg.policy_noise * jax.random.normal(key, next_action.shape),
+                                 -cfg.noise_clip, cfg.noise_clip)
+                next_action = jnp.clip(next_action + noise, -1.0, 1.0)
+            entropy_term = 0.0
+        next_q = jnp.min(self.critic.apply(params.target_critic, train.next_obs, next_action),
+                         axis=-1)
+        target = train.reward + cfg.gamma * (1.0 - train.terminal) * (next_q + entropy_term)
+        target = jax.lax.stop_gradient(target)
+        q = self.critic.apply(critic_params, train.obs, train.action)
+        loss = jnp.mean(jnp.sum(jnp.square(q - target[..., None]), axis=-1))
+        return loss, jnp.mean(q)
+
+    def _actor_loss(self, actor_params, params: AgentParams, seq, train, key):
+        out, _ = self._unroll(actor_params, seq)
+        if self.stochastic:
+            dist = self.distribution
+            raw = dist.sample_no_postprocessing(out, key)
+            log_prob = dist.log_prob(out, raw)
+            q = jnp.min(self.critic.apply(params.critic, train.obs, dist.postprocess(raw)),
+                        axis=-1)
+            alpha = jnp.exp(jax.lax.stop_gradient(params.log_alpha))
+            return jnp.mean(alpha * log_prob - q), jax.lax.stop_gradient(log_prob)
+        q = self.critic.apply(params.critic, train.obs, jnp.tanh(out))[..., 0]
+        return -jnp.mean(q), jnp.zeros(())
+
+
+def make_agent(config: TrainConfig, env_config: EnvConfig, obs_size: int) -> Agent:
+    """The agent of a resolved `TrainConfig` for an env of `env_config`."""
+    cfg = config
+    scale = obs_scale(env_config)
+    width = cfg.mlp_hidden
+    actor = Actor(net=cfg.net, out=6 if cfg.algo == "sac" else 3, scale=scale,
+                  lstm_size=cfg.lstm_size, hidden=(width,) * 3)
+    critic = Critic(heads=1 if cfg.algo == "ddpg" else 2, scale=scale,
+                    hidden=(width,) * (2 if cfg.net == "lstm" else 3))
+    return Agent(config=cfg, actor=actor, critic=critic, obs_size=obs_size)

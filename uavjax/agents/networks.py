@@ -1,0 +1,83 @@
+"""Actor and critic networks in flax (SPEC section 5).
+
+- LSTM actor: LSTM of 32 cells -> ReLU -> Dense(3) (TD3/DDPG, tanh by the caller) or
+  Dense(6) (SAC: the parameters of brax's `NormalTanhDistribution`).
+- MLP actor: 3 x 512 ReLU -> the same heads.
+- Critic: MLP of (observation, action) -> one Q value per head; twin heads for TD3/SAC,
+  one for DDPG. 2 x 512 beside the LSTM actors (authors' code), 3 x 512 beside the MLP ones.
+
+Every actor is called as `actor.apply(params, obs, carry) -> (out, carry)`; the carry of an
+MLP actor is the empty tuple, so acting, replay and `load_policy` treat both nets alike.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+from uavjax.envs.config import EnvConfig
+
+Carry = tuple  # (c, h) of an LSTM, or () for an MLP
+
+
+def obs_scale(env: EnvConfig) -> tuple[float, ...]:
+    """Per-entry scale that brings the metric observation to about [-1, 1]."""
+    return ((1.0 / env.max_range,) * env.num_beams
+            + (1.0 / env.max_speed, 1.0 / env.max_climb, 1.0 / env.max_dyaw)
+            + (1.0 / jnp.pi, 2.0 / jnp.pi, 1.0 / env.max_range))
+
+
+def _mlp(x: jnp.ndarray, hidden: Sequence[int]) -> jnp.ndarray:
+    for width in hidden:
+        x = nn.relu(nn.Dense(width)(x))
+    return x
+
+
+class Actor(nn.Module):
+    """Policy network; `out` raw outputs (3 for a deterministic head, 6 for tanh-Gaussian)."""
+
+    net: str
+    out: int
+    scale: tuple[float, ...]
+    lstm_size: int = 32
+    hidden: Sequence[int] = (512, 512, 512)
+
+    @nn.compact
+    def __call__(self, obs: jnp.ndarray, carry: Carry) -> tuple[jnp.ndarray, Carry]:
+        x = obs * jnp.asarray(self.scale, obs.dtype)
+        if self.net == "lstm":
+            carry, x = nn.OptimizedLSTMCell(self.lstm_size)(carry, x)
+            x = nn.relu(x)
+        else:
+            x = _mlp(x, self.hidden)
+        return nn.Dense(self.out)(x), carry
+
+    def initial_carry(self, batch_shape: tuple[int, ...] = ()) -> Carry:
+        """The zero carry for `batch_shape` episodes (the empty tuple for an MLP)."""
+        if self.net != "lstm":
+            return ()
+        zeros = jnp.zeros(batch_shape + (self.lstm_size,))
+        return (zeros, zeros)
+
+
+class Critic(nn.Module):
+    """`heads` independent MLP Q functions; returns (..., heads)."""
+
+    heads: int
+    scale: tuple[float, ...]
+    hidden: Sequence[int] = (512, 512)
+
+    @nn.compact
+    def __call__(self, obs: jnp.ndarray, action: jnp.ndarray) -> jnp.ndarray:
+        x = jnp.concatenate([obs * jnp.asarray(self.scale, obs.dtype), action], axis=-1)
+        qs = [nn.Dense(1)(_mlp(x, self.hidden))[..., 0] for _ in range(self.heads)]
+        return jnp.stack(qs, axis=-1)
+
+
+def reset_carry(carry: Carry, reset: jnp.ndarray) -> Carry:
+    """Zero the carry where `reset` (shape: the carry's batch shape) is true."""
+    return jax.tree.map(
+        lambda c: jnp.where(jnp.reshape(reset, reset.shape + (1,)), 0.0, c), carry)

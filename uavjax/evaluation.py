@@ -1,0 +1,96 @@
+"""Deterministic batched rollouts: every episode of a fixed seeded set in one jitted call.
+
+`make_rollout(env, policy, num_episodes)` returns `rollout(params, key) -> EpisodeStats`.
+Episodes run side by side (vmap) until all have ended or the time limit; an episode's
+numbers stop counting at its end. The same key gives the same targets and wind to every
+policy (a paired comparison).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from uavjax.envs.navigation import UAVNavEnv
+
+# policy(params, obs (n, obs), carry) -> (action (n, 3), carry); init_carry((n,)) -> carry.
+Policy = Callable[[Any, jnp.ndarray, Any], tuple[jnp.ndarray, Any]]
+
+
+@struct.dataclass
+class EpisodeStats:
+    """Per episode, shape (num_episodes,)."""
+
+    success: jnp.ndarray
+    collision: jnp.ndarray
+    timeout: jnp.ndarray
+    steps: jnp.ndarray
+    """Control steps until the end (the time limit for a time-out)."""
+    ret: jnp.ndarray
+    waypoints: jnp.ndarray
+    """Targets reached."""
+    distance: jnp.ndarray
+    """Start-to-(first-)target distance."""
+    nonfinite: jnp.ndarray
+
+
+def summarise(stats: EpisodeStats, ctrl_dt: float, num_targets: int) -> dict[str, float]:
+    """Success/collision/time-out rates, mean return, times in s, waypoint percentage."""
+    s = jax.device_get(stats)
+    success = s.success > 0
+    time = s.steps * ctrl_dt
+    return {
+        "success": float(success.mean()),
+        "collision": float((s.collision > 0).mean()),
+        "timeout": float((s.timeout > 0).mean()),
+        "return": float(s.ret.mean()),
+        "time_all": float(time.mean()),
+        "time_success": float(time[success].mean()) if success.any() else float("nan"),
+        "waypoint_pct": float(100.0 * (s.waypoints / num_targets).mean()),
+        "nonfinite": float((s.nonfinite > 0).sum()),
+    }
+
+
+def make_rollout(env: UAVNavEnv, policy: Policy, init_carry: Callable[[tuple[int, ...]], Any],
+                 num_episodes: int, max_steps: int | None = None):
+    """A jittable `rollout(params, key) -> EpisodeStats` over `num_episodes` episodes."""
+    limit = env.episode_length if max_steps is None else max_steps
+    reset, step = jax.vmap(env.reset), jax.vmap(env.step)
+
+    def rollout(params, key: jax.Array) -> EpisodeStats:
+        state = reset(jax.random.split(key, num_episodes))
+        zeros = jnp.zeros((num_episodes,))
+        stats = EpisodeStats(success=zeros, collision=zeros, timeout=zeros,
+                             steps=jnp.zeros((num_episodes,), jnp.int32), ret=zeros,
+                             waypoints=zeros, distance=state.metrics["distance"],
+                             nonfinite=zeros)
+        done = jnp.zeros((num_episodes,), bool)
+
+        def cond(c):
+            t, _, _, done, _ = c
+            return (t < limit) & ~jnp.all(done)
+
+        def body(c):
+            t, state, carry, done, stats = c
+            action, carry = policy(params, state.obs, carry)
+            state = step(state, action)
+            live = ~done
+            m = state.metrics
+            f = lambda x: jnp.where(live, x, 0.0)  # noqa: E731
+            stats = stats.replace(
+                success=stats.success + f(m["success"]),
+                collision=stats.collision + f(m["collision"]),
+                ret=stats.ret + f(state.reward),
+                waypoints=stats.waypoints + f(m["arrivals"]),
+                nonfinite=stats.nonfinite + f(m["nonfinite"]),
+                steps=stats.steps + live.astype(jnp.int32))
+            return t + 1, state, carry, done | (state.done > 0), stats
+
+        _, _, _, done, stats = jax.lax.while_loop(
+            cond, body, (jnp.int32(0), state, init_carry((num_episodes,)), done, stats))
+        return stats.replace(timeout=(~done).astype(jnp.float32))
+
+    return rollout

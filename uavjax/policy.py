@@ -1,0 +1,59 @@
+"""`load_policy(run_dir)`: a trained actor as a jitted function, without the training code."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+
+from uavjax import checkpoint
+from uavjax.agents.config import TrainConfig
+from uavjax.agents.learner import make_agent
+from uavjax.envs.config import make_config
+
+
+@dataclasses.dataclass(frozen=True)
+class Policy:
+    """`policy(obs, carry) -> (action, carry)`, deterministic and jitted.
+
+    `obs` is the env's observation (26,) or a batch (n, 26); `action` is in [-1, 1]^3, ready
+    for `env.step`. Start every episode from `policy.initial_carry()` (or
+    `initial_carry((n,))` for a batch); an MLP policy's carry is the empty tuple.
+    """
+
+    config: TrainConfig
+    params: Any
+    apply: Callable
+    initial_carry: Callable[..., Any]
+    obs_size: int
+
+    def __call__(self, obs: jnp.ndarray, carry: Any = None):
+        if jnp.shape(obs)[-1] != self.obs_size:
+            raise ValueError(f"this policy takes observations of size {self.obs_size}, got "
+                             f"shape {jnp.shape(obs)}")
+        if carry is None:
+            carry = self.initial_carry(jnp.shape(obs)[:-1])
+        return self.apply(self.params, obs, carry)
+
+
+def load_policy(run_dir: str | Path) -> Policy:
+    """The latest checkpoint's actor; `checkpoint.CheckpointError` (one line) if unusable."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise checkpoint.CheckpointError(f"run directory not found: {run_dir}")
+    config = checkpoint.read_config(run_dir)
+    env_config = make_config(**config.env_kwargs())
+    obs_size = env_config.num_beams + 6
+    agent = make_agent(config, env_config, obs_size)
+    template, _ = jax.eval_shape(agent.init, jax.random.PRNGKey(0))
+    params = checkpoint.restore_policy(run_dir, template.actor)
+
+    @jax.jit
+    def apply(params, obs, carry):
+        return agent.act(params, obs, carry, jax.random.PRNGKey(0), explore=False)
+
+    return Policy(config=config, params=params, apply=apply,
+                  initial_carry=agent.initial_carry, obs_size=obs_size)

@@ -1,0 +1,84 @@
+"""Machine-readable logs of a run: progress.csv (one row per evaluation), episodes.csv (one
+row per finished training episode) and TensorBoard scalars under tb/.
+
+On resume, rows written after the restored checkpoint are dropped (and TensorBoard purges
+its events after that step), so a resumed run's logs read like an uninterrupted run's.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+from tensorboardX import SummaryWriter
+
+EPISODE_FIELDS = ("step", "return", "success", "collision", "length")
+
+
+class RunLog:
+    def __init__(self, run_dir: str | Path, resume_step: int | None = None):
+        self.dir = Path(run_dir)
+        self.progress_path = self.dir / "progress.csv"
+        self.episodes_path = self.dir / "episodes.csv"
+        if resume_step is None:
+            for path in (self.progress_path, self.episodes_path):
+                path.unlink(missing_ok=True)
+        else:
+            for path in (self.progress_path, self.episodes_path):
+                _truncate_after(path, resume_step)
+        self._progress_fields: list[str] | None = _header(self.progress_path)
+        if not self.episodes_path.exists():
+            with self.episodes_path.open("w", newline="") as f:
+                csv.writer(f).writerow(EPISODE_FIELDS)
+        self.tb = SummaryWriter(str(self.dir / "tb"), purge_step=resume_step)
+
+    def episodes(self, rows: list[tuple]) -> None:
+        if rows:
+            with self.episodes_path.open("a", newline="") as f:
+                csv.writer(f).writerows(rows)
+
+    def progress(self, row: dict) -> None:
+        if self._progress_fields is None:
+            self._progress_fields = list(row)
+            with self.progress_path.open("w", newline="") as f:
+                csv.DictWriter(f, self._progress_fields).writeheader()
+        with self.progress_path.open("a", newline="") as f:
+            csv.DictWriter(f, self._progress_fields, extrasaction="ignore").writerow(row)
+        step = int(row["step"])
+        for key, value in row.items():
+            if key != "step" and isinstance(value, (int, float)) and math.isfinite(value):
+                self.tb.add_scalar(key, value, step)
+        self.tb.flush()
+
+    def close(self) -> None:
+        self.tb.close()
+
+
+def read_episodes(run_dir: str | Path) -> dict[str, list[float]]:
+    """episodes.csv as columns."""
+    with (Path(run_dir) / "episodes.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    return {k: [float(r[k]) for r in rows] for k in EPISODE_FIELDS}
+
+
+def _header(path: Path) -> list[str] | None:
+    if not path.exists():
+        return None
+    with path.open() as f:
+        return next(csv.reader(f), None)
+
+
+def _truncate_after(path: Path, step: int) -> None:
+    if not path.exists():
+        return
+    with path.open() as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        return
+    col = rows[0].index("step")
+    keep = [rows[0]] + [r for r in rows[1:] if r and int(float(r[col])) <= step]
+    tmp = path.with_suffix(".tmp")
+    with tmp.open("w", newline="") as f:
+        csv.writer(f).writerows(keep)
+    tmp.replace(path)
