@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\n{parser.prog}: interrupted; continue with: python train.py --resume "
               f"{run_dir}", file=sys.stderr)
         return 130
-    print(f"train.py: done in {time.time() - start:.0f} s: step {result['step']:,}, eval "
+    print(f"train.py: done in {time.time() - start:.0f} s: step {int(result['step']):,}, eval "
           f"success {result['eval_success']:.2f}, collision {result['eval_collision']:.2f}, "
           f"time-out {result['eval_timeout']:.2f}; policy: uavjax.load_policy('{run_dir}')")
     return 0

@@ -2,13 +2,17 @@
 
     python examples/brax_sac.py --scenario 1 --no-wind --total-steps 300000 --seed 0
 
-Prints the periodic deterministic evaluation (64 episodes) with the wall-clock time.
+Prints the periodic deterministic evaluation (64 episodes) with the wall-clock time and,
+with --run-dir, writes it to RUN_DIR/progress.csv in train.py's column names, so that
+`python -m uavjax.plot --success` can draw it beside uavjax's own runs.
 """
 
 from __future__ import annotations
 
+import csv
 import functools
 import time
+from pathlib import Path
 
 from uavjax import cli
 
@@ -20,6 +24,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episode-length", type=cli.positive_int, default=150)
     parser.add_argument("--num-envs", type=cli.positive_int, default=64)
     parser.add_argument("--num-evals", type=cli.positive_int, default=6)
+    parser.add_argument("--run-dir", type=Path, default=None,
+                        help="write progress.csv here (step, wall_s, eval_success, ...)")
     args = parser.parse_args(argv)
 
     from brax.training.agents.sac import networks as sac_networks
@@ -30,7 +36,19 @@ def main(argv: list[str] | None = None) -> int:
     env = cli.make_env(parser.prog, args, episode_length=args.episode_length)
     start = time.time()
 
+    rows = []
+
     def progress(step, m):
+        rows.append({"step": step, "wall_s": round(time.time() - start, 1),
+                     "eval_success": float(m["eval/episode_success"]),
+                     "eval_collision": float(m["eval/episode_collision"]),
+                     "eval_return": float(m["eval/episode_reward"])})
+        if args.run_dir is not None:
+            args.run_dir.mkdir(parents=True, exist_ok=True)
+            with (args.run_dir / "progress.csv").open("w", newline="") as f:
+                writer = csv.DictWriter(f, list(rows[0]))
+                writer.writeheader()
+                writer.writerows(rows)
         print(f"{time.time() - start:6.0f} s  env steps {step:>8}  "
               f"eval reward {float(m['eval/episode_reward']):6.1f}  "
               f"success {float(m['eval/episode_success']):.2f}  "

@@ -18,7 +18,7 @@ OBS = ENV.num_beams + 6
 
 
 def agent_for(algo, net, **kw):
-    cfg = TrainConfig(algo=algo, net=net, mlp_hidden=32, batch_size=16, **kw).resolve()
+    cfg = TrainConfig(algo=algo, net=net, mlp_hidden=32, batch_size=24, **kw).resolve()
     return make_agent(cfg, ENV, OBS)
 
 
@@ -108,7 +108,6 @@ def test_buffer_samples_contiguous_steps_of_one_env():
     the carry): encode (env, time) in the observation and read it back."""
     num_envs, length = 3, 5
     buffer = make_buffer(num_envs, num_envs * 20, 8, length)
-    agent = agent_for("td3", "lstm", seq_len=5, burn_in=0)
     example = jax.tree.map(lambda x: x[0, 0], sequences(jax.random.PRNGKey(0), 1, 1))
     state = buffer.init(example)
     for t in range(30):  # wraps around the 20-step ring
@@ -116,7 +115,6 @@ def test_buffer_samples_contiguous_steps_of_one_env():
         obs = jnp.zeros((num_envs, 1, OBS)).at[:, 0, 0].set(jnp.arange(num_envs))
         step = step.replace(obs=obs.at[:, 0, 1].set(t))
         state = buffer.add(state, step)
-    del agent
     for k in range(5):
         seq = buffer.sample(state, jax.random.PRNGKey(k)).experience
         env_id, time = seq.obs[..., 0], seq.obs[..., 1]
@@ -146,7 +144,7 @@ def test_terminal_steps_do_not_bootstrap_truncated_ones_do(algo):
 def test_updates_stay_finite_and_fit_the_critic(algo, net):
     """300 updates on a fixed batch of synthetic sequences: finite losses and parameters,
     the critic loss falls, the target nets move towards the online ones."""
-    agent = agent_for(algo, net, seq_len=None)
+    agent = agent_for(algo, net, seq_len=None, critic_lr=3e-3)
     cfg = agent.config
     params, opt = agent.init(jax.random.PRNGKey(0))
     nseq = cfg.batch_size // cfg.seq_len

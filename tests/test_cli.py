@@ -33,8 +33,52 @@ def test_bad_input_is_one_line_and_exit_2(args, message):
     assert "Traceback" not in out.stderr
 
 
-def test_train_says_plainly_that_learners_are_missing():
-    out = run("train.py", "--approach", "3DDC-D", "--scenario", "1")
-    assert out.returncode == 1
-    assert "not implemented yet" in out.stdout and "nothing was trained" in out.stdout
-    assert "Failed to import warp" not in out.stdout
+TINY = ["--scenario", "1", "--no-wind", "--total-steps", "256", "--num-envs", "8",
+        "--chunk-steps", "16", "--eval-every", "128", "--eval-episodes", "4",
+        "--buffer-size", "1024", "--learning-starts", "64", "--batch-size", "32",
+        "--mlp-hidden", "32", "--episode-length", "20", "--no-progress"]
+
+
+def test_train_runs_resumes_and_refuses_a_mismatched_resume(tmp_path):
+    run_dir = tmp_path / "run"
+    out = run("train.py", "--approach", "3DDC-D", *TINY, "--run-dir", str(run_dir))
+    assert out.returncode == 0, out.stderr
+    assert "eval success" in out.stdout and "Failed to import warp" not in out.stdout
+    for name in ("config.json", "progress.csv", "episodes.csv", "checkpoints", "tb"):
+        assert (run_dir / name).exists()
+    # Longer: resume continues from the last checkpoint.
+    out = run("train.py", "--resume", str(run_dir), "--total-steps", "384", "--no-progress")
+    assert out.returncode == 0, out.stderr
+    assert (run_dir / "checkpoints" / "384").is_dir()
+    for args, message in ((["--algo", "sac"], "was trained with algo='td3', not 'sac'"),
+                          (["--num-envs", "4"], "was trained with num_envs=8, not 4")):
+        out = run("train.py", "--resume", str(run_dir), *args)
+        assert out.returncode == 2 and message in out.stderr, out.stderr
+        assert len(out.stderr.strip().splitlines()) == 1
+    out = run("train.py", *TINY, "--run-dir", str(run_dir))
+    assert out.returncode == 2 and "already holds a run" in out.stderr
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--resume", "no/such/run"], "run directory not found"),
+    (["--approach", "3DDC-D", "--algo", "sac"], "--approach sets --algo and --net"),
+    (["--net", "mlp", "--seq-len", "8"], "--seq-len applies to the lstm"),
+    (["--batch-size", "100"], "must be a multiple of seq_len"),
+    (["--gamma", "nan"], "expected a finite number"),
+    (["--episode-length", "0"], "episode_length must be a positive integer"),
+])
+def test_train_bad_options_are_one_line_and_exit_2(args, message, tmp_path):
+    out = run("train.py", *args, "--run-dir", str(tmp_path / "r"))
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], out.stderr
+    assert not (tmp_path / "r").exists()
+
+
+def test_resume_of_a_corrupt_run_is_one_line(tmp_path):
+    run_dir = tmp_path / "run"
+    (run_dir / "checkpoints" / "128").mkdir(parents=True)
+    (run_dir / "checkpoints" / "128" / "config").write_text("{not json")
+    out = run("train.py", "--resume", str(run_dir))
+    assert out.returncode == 2, out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and "checkpoint" in out.stderr

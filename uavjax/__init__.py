@@ -9,3 +9,15 @@ with _contextlib.redirect_stdout(_io.StringIO()):
     from mujoco import mjx as _mjx  # noqa: F401
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    # `uavjax.load_policy(run_dir)`, imported on first use so `import uavjax` stays light.
+    if name == "load_policy":
+        from uavjax.policy import load_policy
+
+        return load_policy
+    raise AttributeError(f"module 'uavjax' has no attribute {name!r}")
+
+
+__all__ = ["load_policy"]

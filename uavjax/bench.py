@@ -1,8 +1,12 @@
-"""Benchmarks: `python -m uavjax.bench env [--num-envs N ...] [--steps T] [--scenario S]`.
+"""Benchmarks: `python -m uavjax.bench env|learner [...]`.
 
 `env` times the batched environment (vmap + time limit + auto-reset, lidar and wind on,
 random actions) and splits one control step into its parts: the `mjx.step` physics alone,
 the low-level controller and drag on top of it, and the 20-beam lidar scan.
+
+`learner` times the jitted training chunk of each approach at the training defaults
+(`TrainConfig`): transitions/s and gradient updates/s while training, and the same chunk
+with no updates (acting + env + replay insert) to split the cost.
 """
 
 from __future__ import annotations
@@ -84,6 +88,43 @@ def bench_env(num_envs: int, steps: int, scenario: int, repeats: int) -> dict:
     }
 
 
+def bench_learner(algo: str, net: str, num_envs: int, updates_per_step: int,
+                  chunks: int) -> dict:
+    """Training throughput of one approach: the chunk with and without its updates."""
+    import dataclasses
+
+    import jax
+
+    from uavjax import training
+    from uavjax.agents.config import TrainConfig
+
+    base = TrainConfig(algo=algo, net=net, num_envs=num_envs, learning_starts=0,
+                       updates_per_step=updates_per_step).resolve()
+    seconds = {}
+    for u in (updates_per_step, 0):
+        trainer = training.make_trainer(dataclasses.replace(base, updates_per_step=u))
+        ts = trainer.init()
+        for _ in range(2):  # compile, then fill the buffer past one sequence
+            ts, out = trainer.chunk(ts)
+        jax.block_until_ready(ts)
+        start = time.perf_counter()
+        for _ in range(chunks):
+            ts, out = trainer.chunk(ts)
+        jax.block_until_ready(ts)
+        seconds[u] = (time.perf_counter() - start) / chunks
+    steps = base.chunk_steps
+    t_all, t_env = seconds[updates_per_step], seconds[0]
+    updates = updates_per_step * steps
+    return {
+        "approach": f"{algo}-{net}", "num_envs": num_envs, "updates_per_step": updates_per_step,
+        "transitions_per_s": num_envs * steps / t_all,
+        "updates_per_s": updates / t_all,
+        "samples_per_s": updates * base.batch_size / t_all,
+        "env_only_transitions_per_s": num_envs * steps / t_env,
+        "update_only_per_s": updates / max(t_all - t_env, 1e-9),
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = cli.Parser(prog="python -m uavjax.bench", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="what", required=True)
@@ -94,9 +135,19 @@ def main(argv: list[str] | None = None) -> int:
                        help="control steps per timed rollout")
     env_p.add_argument("--scenario", type=int, choices=(1, 2), default=2)
     env_p.add_argument("--repeats", type=cli.positive_int, default=3)
+    learner_p = sub.add_parser("learner", help="training throughput of each approach")
+    learner_p.add_argument("--approach", nargs="+", default=sorted(cli.APPROACHES),
+                           choices=sorted(cli.APPROACHES))
+    learner_p.add_argument("--num-envs", type=cli.positive_int, default=64)
+    learner_p.add_argument("--updates-per-step", type=cli.positive_int, default=4)
+    learner_p.add_argument("--chunks", type=cli.positive_int, default=4,
+                           help="timed chunks (of 25 env steps) per measurement")
     args = parser.parse_args(argv)
 
     import jax
+
+    if args.what == "learner":
+        return _print_learner(args)
 
     print(f"uavjax env benchmark: scenario {args.scenario}, nav task, wind on, lidar 20 beams; "
           f"jax {jax.__version__} on {jax.devices()[0].platform} "
@@ -109,6 +160,25 @@ def main(argv: list[str] | None = None) -> int:
         row = bench_env(n, args.steps, args.scenario, args.repeats)
         print(" | ".join(f"{row[c]:>18,.0f}" if c.endswith("per_s") or c == "num_envs"
                          else f"{row[c]:>18.2f}" for c in cols), flush=True)
+    return 0
+
+
+def _print_learner(args) -> int:
+    import jax
+
+    print(f"uavjax learner benchmark: scenario 2, nav, wind on, training defaults, "
+          f"{args.num_envs} envs, {args.updates_per_step} updates per env step; jax "
+          f"{jax.__version__} on {jax.devices()[0].platform} "
+          f"({platform.processor() or platform.machine()})")
+    cols = ["approach", "transitions_per_s", "updates_per_s", "samples_per_s",
+            "env_only_transitions_per_s", "update_only_per_s"]
+    print(" | ".join(f"{c:>26}" for c in cols))
+    for name in args.approach:
+        algo, net = cli.APPROACHES[name]
+        row = bench_learner(algo, net, args.num_envs, args.updates_per_step, args.chunks)
+        row["approach"] = f"{name} ({algo}-{net})"
+        print(" | ".join(f"{row[c]:>26}" if c == "approach" else f"{row[c]:>26,.0f}"
+                         for c in cols), flush=True)
     return 0
 
 

@@ -7,6 +7,8 @@ import math
 import sys
 from typing import NoReturn
 
+from uavjax.agents.config import ALGOS, NETS  # noqa: F401  (re-exported for the scripts)
+
 # Paper approach names -> (algorithm, network) (SPEC section 5).
 APPROACHES = {
     "3DDC-D": ("td3", "lstm"),
@@ -14,21 +16,20 @@ APPROACHES = {
     "3DNDRL-D": ("ddpg", "mlp"),
     "3DNDRL-S": ("sac", "mlp"),
 }
-ALGOS = ("td3", "sac", "ddpg")
-NETS = ("lstm", "mlp")
 
 
 def enable_compilation_cache() -> None:
-    """Persistent JAX compilation cache ($UAVJAX_JAX_CACHE, default ~/.cache/uavjax/jax):
-    the second run of a command skips most of its compile time."""
+    """Persistent JAX compilation cache in $UAVJAX_JAX_CACHE, when set: a second run of a
+    command skips most of its compile time. Off by default: jaxlib 0.9.2 logs a screen of
+    harmless "Loading XLA:CPU AOT result" lines whenever it reads that cache."""
     import os
 
-    import jax
+    path = os.environ.get("UAVJAX_JAX_CACHE")
+    if path:
+        import jax
 
-    path = os.environ.get("UAVJAX_JAX_CACHE",
-                          os.path.join(os.path.expanduser("~"), ".cache", "uavjax", "jax"))
-    jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+        jax.config.update("jax_compilation_cache_dir", path)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
 def fail(prog: str, message: str) -> NoReturn:

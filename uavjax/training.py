@@ -12,9 +12,9 @@ evaluation of a fixed episode set, a progress.csv/TensorBoard row and an orbax c
 from __future__ import annotations
 
 import collections
+import csv
 import dataclasses
 import time
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +30,7 @@ from uavjax.agents.config import TrainConfig
 from uavjax.agents.learner import Agent, AgentOptState, AgentParams, make_agent
 from uavjax.agents.networks import Carry, reset_carry
 from uavjax.agents.replay import Transition, make_buffer
-from uavjax.runlog import RunLog
+from uavjax.runlog import RunLog, read_episodes
 
 # Training episodes in the moving averages of the progress bar and the reward plot (paper).
 WINDOW = 300
@@ -67,10 +67,8 @@ class Trainer:
     def __post_init__(self):
         cfg = self.config
         self.train_env = envs.wrap_for_training(self.env)
-        with warnings.catch_warnings():  # flashbax notes that max_size sets the time axis
-            warnings.simplefilter("ignore", UserWarning)
-            self.buffer = make_buffer(cfg.num_envs, cfg.buffer_size,
-                                      cfg.batch_size // cfg.seq_len, cfg.sample_length)
+        self.buffer = make_buffer(cfg.num_envs, cfg.buffer_size, cfg.batch_size // cfg.seq_len,
+                                  cfg.sample_length)
         self.chunk = jax.jit(self._chunk, donate_argnums=0)
         self.evaluate = jax.jit(evaluation.make_rollout(
             self.env, self.policy, self.agent.initial_carry, cfg.eval_episodes))
@@ -190,29 +188,28 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False,
     """
     cfg = config.resolve()
     run_dir = Path(run_dir)
-    trainer = make_trainer(cfg)
-    ts = trainer.init()
-    start_chunk = 0
     if resume:
         checkpoint.check_compatible(checkpoint.read_config(run_dir), cfg, run_dir)
-        step, ts = checkpoint.restore_state(run_dir, ts)
-        start_chunk = step // cfg.steps_per_chunk
     elif checkpoint.latest_step(run_dir) is not None:
         raise checkpoint.CheckpointError(
             f"{run_dir} already holds a run; continue it with --resume {run_dir} or choose "
             "another --run-dir")
+    trainer = make_trainer(cfg)
+    ts = trainer.init()
+    start_chunk = 0
+    if resume:
+        step, ts = checkpoint.restore_state(run_dir, ts)
+        start_chunk = step // cfg.steps_per_chunk
     run_dir.mkdir(parents=True, exist_ok=True)
     checkpoint.write_config_json(run_dir, cfg)
     log = RunLog(run_dir, resume_step=start_chunk * cfg.steps_per_chunk if resume else None)
 
-    recent = collections.deque(maxlen=WINDOW)  # (return, success) of recent episodes
-    if resume:
-        from uavjax.runlog import read_episodes
-        old = read_episodes(run_dir)
-        recent.extend(zip(old["return"], old["success"]))
-    episodes = len(recent) if not resume else len(read_episodes(run_dir)["step"])
-    last_eval: dict = {}
-    start = time.time()
+    # (return, success) of the latest episodes, for the moving averages.
+    old = read_episodes(run_dir)
+    episodes = len(old["step"])
+    recent = collections.deque(zip(old["return"], old["success"]), maxlen=WINDOW)
+    last_eval = _last_progress_row(run_dir) if resume else {}
+    start = time.time() - last_eval.get("wall_s", 0.0)  # wall clock goes on across resumes
 
     def evaluate(step: int, extra: dict) -> dict:
         stats = trainer.evaluate(ts.params.actor, trainer.eval_key)
@@ -260,6 +257,12 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False,
         bar.close()
         log.close()
     return last_eval
+
+
+def _last_progress_row(run_dir: Path) -> dict:
+    with (run_dir / "progress.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    return {k: float(v) if v not in ("", "nan") else float("nan") for k, v in rows[-1].items()}
 
 
 def _mean(values) -> float:

@@ -9,6 +9,7 @@ sequence never carries memory from one episode into the next.
 
 from __future__ import annotations
 
+import warnings
 from typing import Callable
 
 import flashbax as fbx
@@ -35,11 +36,14 @@ class Transition:
 
 
 def make_buffer(num_envs: int, capacity: int, batch_size: int, sample_length: int):
-    """flashbax trajectory buffer sampling `batch_size` sequences of `sample_length` steps."""
-    return fbx.make_trajectory_buffer(
-        add_batch_size=num_envs, sample_batch_size=batch_size,
-        sample_sequence_length=sample_length, period=1,
-        min_length_time_axis=sample_length, max_size=capacity)
+    """flashbax trajectory buffer sampling `batch_size` sequences of `sample_length` steps;
+    each env keeps its newest `capacity // num_envs` steps."""
+    with warnings.catch_warnings():  # flashbax notes that max_size sets the time axis
+        warnings.simplefilter("ignore", UserWarning)
+        return fbx.make_trajectory_buffer(
+            add_batch_size=num_envs, sample_batch_size=batch_size,
+            sample_sequence_length=sample_length, period=1,
+            min_length_time_axis=sample_length, max_size=capacity)
 
 
 ApplyFn = Callable[[dict, jnp.ndarray, Carry], tuple[jnp.ndarray, Carry]]

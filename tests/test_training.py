@@ -1,0 +1,149 @@
+"""End to end: learning on an easy case, resume == uninterrupted, checkpoints refused when
+they do not fit, NaN stops training, load_policy, the reward plot."""
+
+import csv
+import dataclasses
+import shutil
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import uavjax
+from uavjax import checkpoint, training
+from uavjax.agents.config import TrainConfig
+from uavjax.plot import moving_average, plot_rewards, plot_success
+
+# Scenario 1, no wind, targets 1-1.7 m from the start, 16 s episodes.
+NEAR = dict(scenario=1, wind=False, episode_length=80,
+            env_overrides={"target_xy_range": 1.2, "target_z_range": (2.2, 2.8)})
+# A few chunks of a tiny run (every run of one algo/net reuses the same compiled code).
+TINY = TrainConfig(total_steps=4 * 16 * 8, num_envs=8, chunk_steps=16, updates_per_step=1,
+                   batch_size=32, buffer_size=2048, learning_starts=64, eval_every=2 * 16 * 8,
+                   eval_episodes=8, mlp_hidden=32, **NEAR)
+
+
+def read_rows(path, drop=("wall_s", "steps_per_s")):
+    with open(path) as f:
+        return [{k: v for k, v in row.items() if k not in drop} for row in csv.DictReader(f)]
+
+
+@pytest.mark.parametrize("algo", ["td3", "sac"])
+def test_short_run_learns_to_reach_near_targets(algo, tmp_path):
+    """32 000 transitions, 8 000 updates of small nets: the deterministic evaluation on 64
+    fixed episodes goes from the untrained policy's (0-15 %) to most of them (measured: 100 %
+    for both at 20 800 transitions)."""
+    cfg = TrainConfig(algo=algo, total_steps=32_000, num_envs=16, chunk_steps=50,
+                      updates_per_step=4, batch_size=64, seq_len=4, burn_in=2,
+                      buffer_size=32_000, learning_starts=2_000, eval_every=16_000,
+                      eval_episodes=64, mlp_hidden=128, actor_lr=1e-3, critic_lr=1e-3, **NEAR)
+    final = training.train(cfg, tmp_path, progress=False)
+    rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
+    untrained = float(rows[0]["eval_success"])
+    assert int(rows[0]["step"]) == 0 and int(rows[-1]["step"]) == 32_000
+    assert final["eval_success"] >= max(0.7, untrained + 0.5), rows
+
+
+def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path, monkeypatch):
+    whole, killed = tmp_path / "whole", tmp_path / "killed"
+    training.train(TINY, whole, progress=False)
+
+    real_save = checkpoint.save
+    calls = []
+
+    def save_then_die(*args, **kw):
+        calls.append(args[1])
+        if len(calls) == 2:  # killed while writing the second checkpoint
+            raise KeyboardInterrupt
+        real_save(*args, **kw)
+
+    monkeypatch.setattr(checkpoint, "save", save_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        training.train(TINY, killed, progress=False)
+    monkeypatch.setattr(checkpoint, "save", real_save)
+    assert checkpoint.latest_step(killed) == calls[0] < TINY.total_steps
+    training.train(TINY, killed, resume=True, progress=False)
+
+    assert checkpoint.latest_step(killed) == checkpoint.latest_step(whole) == TINY.total_steps
+    for name in ("progress.csv", "episodes.csv"):
+        assert read_rows(killed / name) == read_rows(whole / name)
+    trainer = training.make_trainer(TINY.resolve())
+    template = trainer.init()
+    _, a = checkpoint.restore_state(whole, template)
+    _, b = checkpoint.restore_state(killed, template)
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+        np.testing.assert_array_equal(x, y)
+    # The run is done: resuming again changes nothing, a fresh start there is refused.
+    with pytest.raises(checkpoint.CheckpointError, match="already holds a run"):
+        training.train(TINY, whole, progress=False)
+
+
+def test_checkpoint_round_trip_and_load_policy(tmp_path):
+    cfg = dataclasses.replace(TINY, total_steps=2 * 16 * 8)
+    training.train(cfg, tmp_path, progress=False)
+    trainer = training.make_trainer(cfg.resolve())
+    step, state = checkpoint.restore_state(tmp_path, trainer.init())
+    assert step == cfg.total_steps and int(state.env_steps) * cfg.num_envs == step
+
+    policy = uavjax.load_policy(tmp_path)
+    assert policy.config.algo == "td3" and policy.config.net == "lstm"
+    obs = jax.random.uniform(jax.random.PRNGKey(0), (5, 26), maxval=3.0)
+    action, carry = policy(obs, policy.initial_carry((5,)))
+    expected, expected_carry = trainer.policy(state.params.actor, obs, trainer.agent.initial_carry((5,)))
+    np.testing.assert_allclose(action, expected, atol=1e-6)
+    assert action.shape == (5, 3) and np.all(np.abs(action) <= 1)
+    single, _ = policy(obs[0])  # one observation, carry defaults to zeros
+    np.testing.assert_allclose(single, action[0], atol=1e-6)
+    _, carry2 = policy(obs, carry)  # the carry moves on
+    assert not np.allclose(carry2[1], carry[1])
+    with pytest.raises(ValueError, match="observations of size 26"):
+        policy(jnp.zeros((4, 20)))
+
+
+def test_mismatched_missing_or_corrupt_checkpoints_are_refused(tmp_path):
+    cfg = dataclasses.replace(TINY, total_steps=2 * 16 * 8)
+    run = tmp_path / "run"
+    training.train(cfg, run, progress=False)
+    for other, field in ((dataclasses.replace(cfg, algo="sac"), "algo"),
+                         (dataclasses.replace(cfg, net="mlp", seq_len=None), "net"),
+                         (dataclasses.replace(cfg, lstm_size=16), "lstm_size")):
+        with pytest.raises(checkpoint.CheckpointError, match=f"written with {field}="):
+            training.train(other, run, resume=True, progress=False)
+    with pytest.raises(checkpoint.CheckpointError, match="run directory not found"):
+        uavjax.load_policy(tmp_path / "nothing")
+    with pytest.raises(checkpoint.CheckpointError, match="no checkpoint"):
+        training.train(cfg, tmp_path / "empty", resume=True, progress=False)
+
+    corrupt = tmp_path / "corrupt"
+    shutil.copytree(run, corrupt)
+    step_dir = corrupt / "checkpoints" / str(checkpoint.latest_step(corrupt))
+    for path in (step_dir / "policy").rglob("*"):
+        if path.is_file():
+            path.write_bytes(b"garbage")
+    with pytest.raises(checkpoint.CheckpointError, match="unreadable"):
+        uavjax.load_policy(corrupt)
+
+
+def test_non_finite_training_stops_with_a_clear_error(tmp_path):
+    cfg = dataclasses.replace(TINY, critic_lr=1e30, actor_lr=1e30, total_steps=2 * 16 * 8)
+    with pytest.raises(training.NonFiniteError, match="non-finite loss or parameters"):
+        training.train(cfg, tmp_path, progress=False)
+    assert checkpoint.latest_step(tmp_path) is None  # nothing non-finite was saved
+
+
+def test_reward_plot_has_one_line_per_run(tmp_path):
+    np.testing.assert_allclose(moving_average([1, 2, 3, 4], 2), [1, 1.5, 2.5, 3.5])
+    runs = []
+    for k, rets in enumerate(([0, 100, -10], [100, 100])):
+        run = tmp_path / f"run{k}"
+        run.mkdir()
+        with open(run / "episodes.csv", "w") as f:
+            f.write("step,return,success,collision,length\n")
+            f.writelines(f"{100 * (i + 1)},{r},{int(r > 0)},{int(r < 0)},10\n"
+                         for i, r in enumerate(rets))
+        with open(run / "progress.csv", "w") as f:
+            f.write("step,wall_s,eval_success\n0,1.0,0.0\n300,20.0,0.5\n")
+        runs.append(run)
+    assert plot_rewards(runs, tmp_path / "reward.png").stat().st_size > 1000
+    assert plot_success(runs, tmp_path / "success.png").stat().st_size > 1000
