@@ -45,6 +45,22 @@ def test_short_run_learns_to_reach_near_targets(algo, tmp_path):
     assert final["eval_success"] >= max(0.7, untrained + 0.5), rows
 
 
+@pytest.mark.parametrize("algo, net", [("ddpg", "mlp"), ("sac", "mlp"), ("td3", "mlp"),
+                                       ("ddpg", "lstm")])
+def test_every_algorithm_and_net_trains_on_the_env_without_nan(algo, net):
+    """A few hundred env steps with updates (td3/sac with lstm run in the tests above)."""
+    cfg = dataclasses.replace(TINY, algo=algo, net=net, learning_starts=0).resolve()
+    trainer = training.make_trainer(cfg)
+    ts = trainer.init()
+    for _ in range(3):
+        ts, out = trainer.chunk(ts)
+        assert bool(out["finite"]) and float(out["learned"]) > 0
+        for key in training.LOSSES:
+            assert np.isfinite(out[key])
+    assert int(ts.updates) > 0 and int(ts.env_steps) == 3 * cfg.chunk_steps
+    jax.tree.map(lambda x: np.testing.assert_array_equal(np.isfinite(x), True), ts.params)
+
+
 def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path, monkeypatch):
     whole, killed = tmp_path / "whole", tmp_path / "killed"
     training.train(TINY, whole, progress=False)

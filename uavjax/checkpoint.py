@@ -77,7 +77,8 @@ def read_config(run_dir: str | Path) -> TrainConfig:
 
 def check_compatible(saved: TrainConfig, wanted: TrainConfig, run_dir: str | Path) -> None:
     """Refuse a checkpoint written by another algorithm, network or shape."""
-    saved_json, wanted_json = saved.to_json(), wanted.to_json()
+    # Through JSON both, so that a tuple and the list it was saved as compare equal.
+    saved_json, wanted_json = (json.loads(json.dumps(c.to_json())) for c in (saved, wanted))
     for name in SHAPE_FIELDS:
         if saved_json[name] != wanted_json[name]:
             raise CheckpointError(

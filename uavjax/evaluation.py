@@ -38,7 +38,8 @@ class EpisodeStats:
 
 
 def summarise(stats: EpisodeStats, ctrl_dt: float, num_targets: int) -> dict[str, float]:
-    """Success/collision/time-out rates, mean return, times in s, waypoint percentage."""
+    """Success/collision/time-out rates, mean return, times in s (over all episodes, and
+    over the successful ones), waypoint percentage, mean start-to-target distance."""
     s = jax.device_get(stats)
     success = s.success > 0
     time = s.steps * ctrl_dt
@@ -50,6 +51,7 @@ def summarise(stats: EpisodeStats, ctrl_dt: float, num_targets: int) -> dict[str
         "time_all": float(time.mean()),
         "time_success": float(time[success].mean()) if success.any() else float("nan"),
         "waypoint_pct": float(100.0 * (s.waypoints / num_targets).mean()),
+        "target_distance": float(s.distance.mean()),
         "nonfinite": float((s.nonfinite > 0).sum()),
     }
 

@@ -44,7 +44,7 @@ class RunLog:
             with self.progress_path.open("w", newline="") as f:
                 csv.DictWriter(f, self._progress_fields).writeheader()
         with self.progress_path.open("a", newline="") as f:
-            csv.DictWriter(f, self._progress_fields, extrasaction="ignore").writerow(row)
+            csv.DictWriter(f, self._progress_fields).writerow(row)
         step = int(row["step"])
         for key, value in row.items():
             if key != "step" and isinstance(value, (int, float)) and math.isfinite(value):

@@ -34,6 +34,10 @@ from uavjax.runlog import RunLog, read_episodes
 
 # Training episodes in the moving averages of the progress bar and the reward plot (paper).
 WINDOW = 300
+# Learner metrics, averaged over a chunk's updates.
+LOSSES = ("critic_loss", "actor_loss", "q", "alpha")
+# progress.csv columns after the evaluation's: the chunk's throughput and learner metrics.
+LEARNER_COLUMNS = ("steps_per_s", "updates", "env_nonfinite") + LOSSES
 
 
 class NonFiniteError(RuntimeError):
@@ -107,8 +111,7 @@ class Trainer:
         ts, out = jax.lax.scan(self._iteration, ts, None, length=self.config.chunk_steps)
         learned = out.pop("learned")
         weight = learned / jnp.maximum(learned.sum(), 1.0)
-        losses = {k: jnp.sum(out.pop(k) * weight) for k in ("critic_loss", "actor_loss", "q",
-                                                             "alpha")}
+        losses = {k: jnp.sum(out.pop(k) * weight) for k in LOSSES}
         finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in
                                     jax.tree.leaves((losses, ts.params))]))
         return ts, {**out, **losses, "finite": finite, "learned": learned.sum()}
@@ -133,7 +136,7 @@ class Trainer:
                    "collision": state.metrics["collision"], "length": state.info["steps"],
                    "nonfinite": jnp.sum(state.metrics["nonfinite"])}
 
-        learn = ~warmup & self.buffer.can_sample(buffer)
+        learn = ~warmup & self.buffer.can_sample(buffer) & (cfg.updates_per_step > 0)
         params, opt, updates, metrics = jax.lax.cond(
             learn, self._learn, self._no_learn, ts.params, ts.opt, buffer, k_learn, ts.updates)
         ts = ts.replace(params=params, opt=opt, env_state=state,
@@ -155,9 +158,7 @@ class Trainer:
         return params, opt, updates, jax.tree.map(jnp.mean, m)
 
     def _no_learn(self, params, opt, buffer, key, updates):
-        zero = jnp.zeros(())
-        metrics = {"critic_loss": zero, "actor_loss": zero, "q": zero,
-                   "alpha": jnp.exp(params.log_alpha)}
+        metrics = {**dict.fromkeys(LOSSES, jnp.zeros(())), "alpha": jnp.exp(params.log_alpha)}
         return params, opt, updates, metrics
 
 
@@ -221,8 +222,8 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False,
         log.progress(row)
         return row
 
-    if not resume:
-        last_eval = evaluate(0, {})
+    if not resume:  # the untrained policy; the learner columns start empty
+        last_eval = evaluate(0, dict.fromkeys(LEARNER_COLUMNS, float("nan")))
     bar = tqdm(total=cfg.num_chunks * cfg.steps_per_chunk, initial=start_chunk *
                cfg.steps_per_chunk, unit="step", disable=not progress, dynamic_ncols=True)
     try:
@@ -249,8 +250,7 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False,
             if (chunk + 1) % cfg.chunks_per_eval == 0 or chunk + 1 == cfg.num_chunks:
                 extra = {"steps_per_s": round(sps, 1), "updates": int(ts.updates),
                          "env_nonfinite": int(np.sum(out["nonfinite"])),
-                         **{k: float(out[k]) for k in ("critic_loss", "actor_loss", "q",
-                                                       "alpha")}}
+                         **{k: float(out[k]) for k in LOSSES}}
                 last_eval = evaluate(step, extra)
                 checkpoint.save(run_dir, step, ts, ts.params.actor, cfg)
     finally:
