@@ -61,8 +61,12 @@ def main(argv: list[str] | None = None) -> int:
             cli.fail(parser.prog, "--approach sets --algo and --net; give one or the other")
         args.algo, args.net = cli.APPROACHES[args.approach]
 
-    from uavjax.agents.config import TrainConfig
+    import absl.logging
+
     from uavjax import checkpoint
+    from uavjax.agents.config import TrainConfig
+
+    absl.logging.set_verbosity(absl.logging.ERROR)  # orbax's warnings are not one-liners
 
     given = {f.name: getattr(args, f.name) for f in dataclasses.fields(TrainConfig)
              if f.name != "env_overrides" and getattr(args, f.name, None) is not None}

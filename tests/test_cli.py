@@ -68,7 +68,8 @@ def test_train_runs_resumes_and_refuses_a_mismatched_resume(tmp_path):
     (["--episode-length", "0"], "episode_length must be a positive integer"),
 ])
 def test_train_bad_options_are_one_line_and_exit_2(args, message, tmp_path):
-    out = run("train.py", *args, "--run-dir", str(tmp_path / "r"))
+    extra = [] if "--resume" in args else ["--run-dir", str(tmp_path / "r")]
+    out = run("train.py", *args, *extra)
     assert out.returncode == 2, out.stderr
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], out.stderr
