@@ -143,16 +143,11 @@ def main(argv: list[str] | None = None) -> int:
     learner_p.add_argument("--chunks", type=cli.positive_int, default=4,
                            help="timed chunks (of 25 env steps) per measurement")
     args = parser.parse_args(argv)
-
-    import jax
-
     if args.what == "learner":
         return _print_learner(args)
 
     print(f"uavjax env benchmark: scenario {args.scenario}, nav task, wind on, lidar 20 beams; "
-          f"jax {jax.__version__} on {jax.devices()[0].platform} "
-          f"({platform.processor() or platform.machine()}); {args.steps} control steps x "
-          f"{args.repeats} repeats")
+          f"{_machine()}; {args.steps} control steps x {args.repeats} repeats")
     cols = ["num_envs", "ctrl_steps_per_s", "physics_steps_per_s", "ms_per_ctrl_step",
             "ms_mjx_step", "ms_controller_drag", "ms_lidar", "ms_rest"]
     print(" | ".join(f"{c:>18}" for c in cols))
@@ -163,13 +158,16 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _print_learner(args) -> int:
+def _machine() -> str:
     import jax
 
+    return (f"jax {jax.__version__} on {jax.devices()[0].platform} "
+            f"({platform.processor() or platform.machine()})")
+
+
+def _print_learner(args) -> int:
     print(f"uavjax learner benchmark: scenario 2, nav, wind on, training defaults, "
-          f"{args.num_envs} envs, {args.updates_per_step} updates per env step; jax "
-          f"{jax.__version__} on {jax.devices()[0].platform} "
-          f"({platform.processor() or platform.machine()})")
+          f"{args.num_envs} envs, {args.updates_per_step} updates per env step; {_machine()}")
     cols = ["approach", "transitions_per_s", "updates_per_s", "samples_per_s",
             "env_only_transitions_per_s", "update_only_per_s"]
     print(" | ".join(f"{c:>26}" for c in cols))

@@ -40,7 +40,8 @@ def latest_step(run_dir: str | Path) -> int | None:
     path = Path(run_dir) / "checkpoints"
     if not path.is_dir():
         return None
-    return _manager(Path(run_dir), create=False).latest_step()
+    with _manager(Path(run_dir), create=False) as mngr:
+        return mngr.latest_step()
 
 
 def save(run_dir: str | Path, step: int, state: Any, actor_params: Any,
@@ -57,20 +58,27 @@ def save(run_dir: str | Path, step: int, state: Any, actor_params: Any,
         mngr.wait_until_finished()
 
 
-def read_config(run_dir: str | Path) -> TrainConfig:
-    """The TrainConfig of the run's latest checkpoint."""
-    run_dir = Path(run_dir)
+def _restore(run_dir: Path, item: str, args: Any, problem: str) -> tuple[int, Any]:
+    """(step, item) of the latest checkpoint; any orbax error becomes one CheckpointError
+    line: "checkpoint <step> in <run_dir> <problem> (<error>)"."""
     step = latest_step(run_dir)
     if step is None:
         raise CheckpointError(f"no checkpoint in {run_dir}")
     try:
         with _manager(run_dir, create=False) as mngr:
-            data = mngr.restore(step, args=ocp.args.Composite(
-                config=ocp.args.JsonRestore()))["config"]
+            return step, mngr.restore(step, args=ocp.args.Composite(**{item: args}))[item]
+    except Exception as err:
+        raise CheckpointError(f"checkpoint {step} in {run_dir} {problem} "
+                              f"({type(err).__name__}: {_first_line(err)})") from None
+
+
+def read_config(run_dir: str | Path) -> TrainConfig:
+    """The TrainConfig of the run's latest checkpoint."""
+    run_dir = Path(run_dir)
+    step, data = _restore(run_dir, "config", ocp.args.JsonRestore(), "is unreadable")
+    try:
         return TrainConfig.from_json(data)
-    except CheckpointError:
-        raise
-    except Exception as err:  # orbax/json errors: report in one line
+    except Exception as err:  # a config JSON that is not a TrainConfig
         raise CheckpointError(f"checkpoint {step} in {run_dir} is unreadable "
                               f"({type(err).__name__}: {_first_line(err)})") from None
 
@@ -89,21 +97,13 @@ def check_compatible(saved: TrainConfig, wanted: TrainConfig, run_dir: str | Pat
 def restore_state(run_dir: str | Path, template: Any) -> tuple[int, Any]:
     """The latest TrainingState, shaped like `template`; returns (step, state)."""
     run_dir = Path(run_dir)
-    step = latest_step(run_dir)
-    if step is None:
-        raise CheckpointError(f"no checkpoint in {run_dir}")
     leaves, treedef = jax.tree.flatten(template)
     abstract = {str(i): jax.ShapeDtypeStruct(np.shape(x), x.dtype)
                 for i, x in enumerate(leaves) if np.size(x)}
-    try:
-        with _manager(run_dir, create=False) as mngr:
-            saved = mngr.restore(step, args=ocp.args.Composite(
-                state=ocp.args.StandardRestore(abstract)))["state"]
-    except Exception as err:
-        raise CheckpointError(f"checkpoint {step} in {run_dir} does not match this run or is "
-                              f"corrupt ({type(err).__name__}: {_first_line(err)})") from None
+    step, saved = _restore(run_dir, "state", ocp.args.StandardRestore(abstract),
+                           "does not match this run or is corrupt")
     restored = [saved[str(i)] if np.size(x) else x for i, x in enumerate(leaves)]
-    for i, (a, b) in enumerate(zip(restored, leaves)):
+    for a, b in zip(restored, leaves):
         if np.shape(a) != np.shape(b):
             raise CheckpointError(f"checkpoint {step} in {run_dir} has a state entry of shape "
                                   f"{np.shape(a)} where this run has {np.shape(b)}")
@@ -113,14 +113,7 @@ def restore_state(run_dir: str | Path, template: Any) -> tuple[int, Any]:
 def restore_policy(run_dir: str | Path, template: Any) -> Any:
     """The actor params of the latest checkpoint, checked against `template`'s shapes."""
     run_dir = Path(run_dir)
-    step = latest_step(run_dir)
-    try:
-        with _manager(run_dir, create=False) as mngr:
-            params = mngr.restore(step, args=ocp.args.Composite(
-                policy=ocp.args.StandardRestore()))["policy"]
-    except Exception as err:
-        raise CheckpointError(f"checkpoint {step} in {run_dir} is unreadable "
-                              f"({type(err).__name__}: {_first_line(err)})") from None
+    _, params = _restore(run_dir, "policy", ocp.args.StandardRestore(), "is unreadable")
     want = jax.tree.map(np.shape, template)
     got = jax.tree.map(np.shape, params)
     if jax.tree.structure(want) != jax.tree.structure(got) or want != got:

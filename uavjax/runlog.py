@@ -62,6 +62,13 @@ def read_episodes(run_dir: str | Path) -> dict[str, list[float]]:
     return {k: [float(r[k]) for r in rows] for k in EPISODE_FIELDS}
 
 
+def last_progress_row(run_dir: str | Path) -> dict[str, float]:
+    """The last row of progress.csv, as numbers."""
+    with (Path(run_dir) / "progress.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    return {k: float(v) if v not in ("", "nan") else float("nan") for k, v in rows[-1].items()}
+
+
 def _header(path: Path) -> list[str] | None:
     if not path.exists():
         return None

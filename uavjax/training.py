@@ -12,7 +12,6 @@ evaluation of a fixed episode set, a progress.csv/TensorBoard row and an orbax c
 from __future__ import annotations
 
 import collections
-import csv
 import dataclasses
 import time
 from pathlib import Path
@@ -30,7 +29,7 @@ from uavjax.agents.config import TrainConfig
 from uavjax.agents.learner import Agent, AgentOptState, AgentParams, make_agent
 from uavjax.agents.networks import Carry, reset_carry
 from uavjax.agents.replay import Transition, make_buffer
-from uavjax.runlog import RunLog, read_episodes
+from uavjax.runlog import RunLog, last_progress_row, read_episodes
 
 # Training episodes in the moving averages of the progress bar and the reward plot (paper).
 WINDOW = 300
@@ -197,19 +196,19 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False,
             "another --run-dir")
     trainer = make_trainer(cfg)
     ts = trainer.init()
-    start_chunk = 0
+    resume_step = None
     if resume:
-        step, ts = checkpoint.restore_state(run_dir, ts)
-        start_chunk = step // cfg.steps_per_chunk
+        resume_step, ts = checkpoint.restore_state(run_dir, ts)
+    start_chunk = (resume_step or 0) // cfg.steps_per_chunk
     run_dir.mkdir(parents=True, exist_ok=True)
     checkpoint.write_config_json(run_dir, cfg)
-    log = RunLog(run_dir, resume_step=start_chunk * cfg.steps_per_chunk if resume else None)
+    log = RunLog(run_dir, resume_step=resume_step)
 
     # (return, success) of the latest episodes, for the moving averages.
     old = read_episodes(run_dir)
     episodes = len(old["step"])
     recent = collections.deque(zip(old["return"], old["success"]), maxlen=WINDOW)
-    last_eval = _last_progress_row(run_dir) if resume else {}
+    last_eval = last_progress_row(run_dir) if resume else {}
     start = time.time() - last_eval.get("wall_s", 0.0)  # wall clock goes on across resumes
 
     def evaluate(step: int, extra: dict) -> dict:
@@ -257,12 +256,6 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False,
         bar.close()
         log.close()
     return last_eval
-
-
-def _last_progress_row(run_dir: Path) -> dict:
-    with (run_dir / "progress.csv").open() as f:
-        rows = list(csv.DictReader(f))
-    return {k: float(v) if v not in ("", "nan") else float("nan") for k, v in rows[-1].items()}
 
 
 def _mean(values) -> float:
