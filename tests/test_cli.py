@@ -22,6 +22,10 @@ def run(*args):
     (["train.py", "--total-steps", "lots"], "expected a positive integer"),
     (["eval.py", "--trials", "0"], "expected a positive integer"),
     (["eval.py", "--run-dir", "no/such/run"], "run directory not found"),
+    (["eval.py"], "give --run-dir RUN (a trained policy) or --approach bug2, or --paper"),
+    (["eval.py", "--approach", "bug2", "--run-dir", "."], "--approach bug2 takes no --run-dir"),
+    (["eval.py", "--paper", "--scenario", "1"], "use --scenarios and --tasks"),
+    (["eval.py", "--approach", "bug2", "--task", "race"], "invalid choice: 'race'"),
     (["-m", "uavjax.bench", "env", "--num-envs", "-4"], "expected a positive integer"),
     (["-m", "uavjax.bench", "fly"], "invalid choice: 'fly'"),
 ])

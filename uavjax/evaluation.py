@@ -1,9 +1,11 @@
 """Deterministic batched rollouts: every episode of a fixed seeded set in one jitted call.
 
-`make_rollout(env, policy, num_episodes)` returns `rollout(params, key) -> EpisodeStats`.
-Episodes run side by side (vmap) until all have ended or the time limit; an episode's
-numbers stop counting at its end. The same key gives the same targets and wind to every
-policy (a paired comparison).
+`make_rollout(env, policy, init_carry, num_episodes)` returns
+`rollout(params, key) -> EpisodeStats`. Episodes run side by side (vmap) until all have ended
+or the time limit; an episode's numbers stop counting at its end. The same key gives the
+same targets and wind to every policy (a paired comparison): the wind's random stream lives
+in the env state and does not depend on the actions. `record=True` also keeps every
+episode's path for the trajectory figures.
 """
 
 from __future__ import annotations
@@ -16,8 +18,14 @@ from flax import struct
 
 from uavjax.envs.navigation import UAVNavEnv
 
-# policy(params, obs (n, obs), carry) -> (action (n, 3), carry); init_carry((n,)) -> carry.
-Policy = Callable[[Any, jnp.ndarray, Any], tuple[jnp.ndarray, Any]]
+# policy(params, state (batched env State), carry) -> (action (n, 3), carry);
+# init_carry((n,)) -> carry. A learned policy reads `state.obs` (`on_obs`); BUG2 reads more.
+Policy = Callable[[Any, Any, Any], tuple[jnp.ndarray, Any]]
+
+
+def on_obs(policy: Callable[[Any, jnp.ndarray, Any], tuple[jnp.ndarray, Any]]) -> Policy:
+    """A policy of the observation, `policy(params, obs, carry)`, as a rollout policy."""
+    return lambda params, state, carry: policy(params, state.obs, carry)
 
 
 @struct.dataclass
@@ -35,6 +43,10 @@ class EpisodeStats:
     distance: jnp.ndarray
     """Start-to-(first-)target distance."""
     nonfinite: jnp.ndarray
+    target: jnp.ndarray
+    """(num_episodes, 3): the (first) target."""
+    path: jnp.ndarray | None = None
+    """With `record=True`: (max_steps + 1, num_episodes, 3) positions, NaN after the end."""
 
 
 def summarise(stats: EpisodeStats, ctrl_dt: float, num_targets: int) -> dict[str, float]:
@@ -57,10 +69,11 @@ def summarise(stats: EpisodeStats, ctrl_dt: float, num_targets: int) -> dict[str
 
 
 def make_rollout(env: UAVNavEnv, policy: Policy, init_carry: Callable[[tuple[int, ...]], Any],
-                 num_episodes: int, max_steps: int | None = None):
+                 num_episodes: int, max_steps: int | None = None, record: bool = False):
     """A jittable `rollout(params, key) -> EpisodeStats` over `num_episodes` episodes."""
     limit = env.episode_length if max_steps is None else max_steps
     reset, step = jax.vmap(env.reset), jax.vmap(env.step)
+    position = jax.vmap(env.position)
 
     def rollout(params, key: jax.Array) -> EpisodeStats:
         state = reset(jax.random.split(key, num_episodes))
@@ -68,7 +81,10 @@ def make_rollout(env: UAVNavEnv, policy: Policy, init_carry: Callable[[tuple[int
         stats = EpisodeStats(success=zeros, collision=zeros, timeout=zeros,
                              steps=jnp.zeros((num_episodes,), jnp.int32), ret=zeros,
                              waypoints=zeros, distance=state.metrics["distance"],
-                             nonfinite=zeros)
+                             nonfinite=zeros, target=state.info["target"])
+        if record:
+            path = jnp.full((limit + 1, num_episodes, 3), jnp.nan)
+            stats = stats.replace(path=path.at[0].set(position(state.pipeline_state)))
         done = jnp.zeros((num_episodes,), bool)
 
         def cond(c):
@@ -77,7 +93,7 @@ def make_rollout(env: UAVNavEnv, policy: Policy, init_carry: Callable[[tuple[int
 
         def body(c):
             t, state, carry, done, stats = c
-            action, carry = policy(params, state.obs, carry)
+            action, carry = policy(params, state, carry)
             state = step(state, action)
             live = ~done
             m = state.metrics
@@ -89,6 +105,9 @@ def make_rollout(env: UAVNavEnv, policy: Policy, init_carry: Callable[[tuple[int
                 waypoints=stats.waypoints + f(m["arrivals"]),
                 nonfinite=stats.nonfinite + f(m["nonfinite"]),
                 steps=stats.steps + live.astype(jnp.int32))
+            if record:
+                pos = jnp.where(live[:, None], position(state.pipeline_state), jnp.nan)
+                stats = stats.replace(path=stats.path.at[t + 1].set(pos))
             return t + 1, state, carry, done | (state.done > 0), stats
 
         _, _, _, done, stats = jax.lax.while_loop(

@@ -84,6 +84,77 @@ def plot_success(run_dirs: list[Path], out: Path) -> Path:
     return _save(plt, fig, ax, out)
 
 
+ARENA = 4.9  # interior half width (SPEC section 1)
+OUTCOME_COLOURS = (("success", "tab:green"), ("collision", "tab:red"), ("timeout", "tab:orange"))
+
+
+def plot_trajectories(panels: list[tuple[str, object]], env_config, out: Path) -> Path:
+    """The paper's trajectory figures: per panel (title, EpisodeStats with paths) the trials
+    in 3-D (top row) and seen from above (bottom row), coloured by outcome, with the arena,
+    the risers (scenario 2), the start and the targets."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from uavjax.envs.config import RISER_CENTRES, RISER_RADIUS, WAYPOINTS
+
+    cols = len(panels)
+    fig = plt.figure(figsize=(3.6 * cols, 7.2))
+    theta = np.linspace(0, 2 * np.pi, 40)
+    z_top = env_config.max_altitude
+    for c, (title, stats) in enumerate(panels):
+        ax3 = fig.add_subplot(2, cols, c + 1, projection="3d")
+        ax2 = fig.add_subplot(2, cols, cols + c + 1)
+        path = np.asarray(stats.path)
+        for key, colour in OUTCOME_COLOURS:
+            for i in np.flatnonzero(np.asarray(getattr(stats, key)) > 0):
+                p = path[:, i]
+                p = p[np.isfinite(p[:, 0])]
+                ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=colour, lw=0.5, alpha=0.6)
+                ax2.plot(p[:, 0], p[:, 1], color=colour, lw=0.5, alpha=0.6)
+        # Arena: the floor square and the ceiling limit in 3-D, the walls from above.
+        sq = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * ARENA
+        for z in (0.0, z_top):
+            ax3.plot(sq[:, 0], sq[:, 1], z, color="0.6", lw=0.6)
+        ax2.plot(sq[:, 0], sq[:, 1], color="0.3", lw=1.0)
+        if env_config.scenario == 2:
+            for cx, cy in RISER_CENTRES:
+                x, y = cx + RISER_RADIUS * np.cos(theta), cy + RISER_RADIUS * np.sin(theta)
+                zz = np.array([0.0, z_top])
+                ax3.plot_surface(np.tile(x, (2, 1)), np.tile(y, (2, 1)),
+                                 np.repeat(zz[:, None], x.size, 1), color="0.5", alpha=0.35)
+                ax2.fill(x, y, color="0.5", alpha=0.6)
+        start = env_config.start
+        if env_config.task == "waypoint":
+            targets = np.asarray(WAYPOINTS[env_config.scenario])
+            ax2.plot(targets[:, 0], targets[:, 1], "k--", lw=0.6)
+            for k, (x, y, _) in enumerate(targets):
+                ax2.annotate(str(k + 1), (x, y), fontsize=7, xytext=(3, 3),
+                             textcoords="offset points")
+        else:
+            targets = np.asarray(stats.target)
+        ax3.scatter(*targets.T, marker="x", color="k", s=10)
+        ax2.scatter(targets[:, 0], targets[:, 1], marker="x", color="k", s=10, lw=0.8)
+        ax3.scatter(*start, marker="o", color="tab:blue", s=25)
+        ax2.scatter(start[0], start[1], marker="o", color="tab:blue", s=25, zorder=3)
+        ax3.set(xlim=(-5, 5), ylim=(-5, 5), zlim=(0, 5), xlabel="x", ylabel="y", zlabel="z")
+        ax3.set_title(title, fontsize=9)
+        ax2.set(xlim=(-5.2, 5.2), ylim=(-5.2, 5.2), xlabel="x (m)", ylabel="y (m)")
+        ax2.set_aspect("equal")
+        ax2.grid(alpha=0.3)
+    handles = [plt.Line2D([], [], color=c, label=k) for k, c in OUTCOME_COLOURS]
+    handles += [plt.Line2D([], [], color="tab:blue", marker="o", ls="", label="start"),
+                plt.Line2D([], [], color="k", marker="x", ls="", label="targets")]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles) if cols > 1 else 3,
+               fontsize=8)
+    fig.tight_layout(rect=(0, 0.04 if cols > 1 else 0.07, 1, 1))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = cli.Parser(prog="python -m uavjax.plot", description=__doc__.splitlines()[0])
     parser.add_argument("run_dirs", nargs="+", type=Path)

@@ -74,7 +74,7 @@ class Trainer:
                                   cfg.sample_length)
         self.chunk = jax.jit(self._chunk, donate_argnums=0)
         self.evaluate = jax.jit(evaluation.make_rollout(
-            self.env, self.policy, self.agent.initial_carry, cfg.eval_episodes))
+            self.env, evaluation.on_obs(self.policy), self.agent.initial_carry, cfg.eval_episodes))
         # A fixed episode set, the same at every evaluation (and for every algorithm).
         self.eval_key = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), 0x5EED)
 

@@ -1,0 +1,1 @@
+"""Classical baselines: the 3-D adapted BUG2 planner."""
