@@ -74,13 +74,12 @@ def initial_state(batch_shape: tuple[int, ...] = ()) -> Bug2State:
                      hit_distance=full((), jnp.inf), side=full((), 1.0))
 
 
-def _corridor_blocked(ranges, angles, heading, length, half_width, max_range):
-    """Whether a beam's return lies in the corridor of `half_width` from the vehicle towards
+def _in_corridor(ranges, angles, heading, length, half_width, max_range):
+    """Which beams' returns lie in the corridor of `half_width` from the vehicle towards
     `heading` (body frame), up to `length` ahead."""
     rel = angles - heading
     along, across = ranges * jnp.cos(rel), ranges * jnp.sin(rel)
-    hit = (ranges < max_range) & (along > 0) & (along < length) & (jnp.abs(across) < half_width)
-    return jnp.any(hit)
+    return (ranges < max_range) & (along > 0) & (along < length) & (jnp.abs(across) < half_width)
 
 
 def plan(env: UAVNavEnv, cfg: Bug2Config, pos, yaw, target, ranges, state: Bug2State):
@@ -104,17 +103,19 @@ def plan(env: UAVNavEnv, cfg: Bug2Config, pos, yaw, target, ranges, state: Bug2S
     climb = jnp.clip(cfg.climb_gain * rel[2], -ec.max_climb, ec.max_climb)
 
     # Mode transitions.
-    blocked = _corridor_blocked(ranges, angles, heading, jnp.minimum(cfg.block_distance, planar),
-                                cfg.corridor_half_width, ec.max_range)
-    clear = ~_corridor_blocked(ranges, angles, heading, planar, cfg.corridor_half_width,
-                               ec.max_range)
+    ahead = _in_corridor(ranges, angles, heading, jnp.minimum(cfg.block_distance, planar),
+                         cfg.corridor_half_width, ec.max_range)
+    blocked = jnp.any(ahead)
+    clear = ~jnp.any(_in_corridor(ranges, angles, heading, planar, cfg.corridor_half_width,
+                                  ec.max_range))
     line = target[:2] - state.leg_start
     offset = pos[:2] - state.leg_start
     to_mline = jnp.abs(line[0] * offset[1] - line[1] * offset[0]) / jnp.maximum(
         jnp.linalg.norm(line), 1e-6)
-    # At a hit, follow with the boundary on the side of the nearest return relative to the
-    # target direction.
-    side = jnp.where(wrap_angle(angles[jnp.argmin(ranges)] - heading) >= 0, 1.0, -1.0)
+    # At a hit, follow with the blocking obstacle on the side where its nearest return lies
+    # relative to the target direction (so the vehicle turns away from it).
+    hit_beam = jnp.argmin(jnp.where(ahead, ranges, jnp.inf))
+    side = jnp.where(wrap_angle(angles[hit_beam] - heading) >= 0, 1.0, -1.0)
 
     mode = state.mode
     at_height = jnp.abs(rel[2]) < cfg.altitude_tolerance
