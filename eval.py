@@ -16,6 +16,7 @@ beside theirs), results.json, trials/*.csv and one trajectory figure per setting
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 from uavjax import cli
@@ -24,7 +25,8 @@ BUG2_NAMES = ("bug2", "3DBUG2")
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = cli.Parser(prog="eval.py", description=__doc__.splitlines()[0])
+    parser = cli.Parser(prog="eval.py", description=__doc__,
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--run-dir", action="append", default=[], type=Path,
                         help="a training run (with --paper: may repeat)")
     parser.add_argument("--approach", default=None,
@@ -41,7 +43,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="--paper: scenarios to sweep (default 1 2)")
     parser.add_argument("--tasks", nargs="+", choices=("nav", "waypoint"),
                         default=("nav", "waypoint"), help="--paper: tasks (default both)")
-    cli.add_env_arguments(parser, defaults=False)
+    # Unset: the run's scenario (2 for BUG2), nav, seed 0.
+    cli.add_env_arguments(parser, defaults=False, show_defaults=False)
     args = parser.parse_args(argv)
     seed = 0 if args.seed is None else args.seed
     for run_dir in args.run_dir:

@@ -71,15 +71,17 @@ def finite_float(text: str) -> float:
     return value
 
 
-def add_env_arguments(parser: argparse.ArgumentParser, defaults: bool = True) -> None:
+def add_env_arguments(parser: argparse.ArgumentParser, defaults: bool = True,
+                      show_defaults: bool = True) -> None:
     """--scenario, --task, --no-wind, --seed; `defaults=False` leaves unset options None."""
     pick = lambda value: value if defaults else None  # noqa: E731
+    say = lambda value: f" (default {value})" if show_defaults else ""  # noqa: E731
     parser.add_argument("--scenario", type=int, default=pick(2), choices=(1, 2),
-                        help="1: empty arena; 2: four risers (default 2)")
+                        help="1: empty arena; 2: four risers" + say(2))
     parser.add_argument("--task", default=pick("nav"), choices=("nav", "waypoint"),
-                        help="nav: one target; waypoint: the scenario's list (default nav)")
+                        help="nav: one target; waypoint: the scenario's list" + say("nav"))
     parser.add_argument("--no-wind", action="store_true", help="turn the OU wind off")
-    parser.add_argument("--seed", type=int, default=pick(0), help="default 0")
+    parser.add_argument("--seed", type=int, default=pick(0), help="seed" + say(0))
 
 
 def make_env(prog: str, args: argparse.Namespace, **overrides):
