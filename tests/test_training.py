@@ -14,6 +14,7 @@ import uavjax
 from uavjax import checkpoint, training
 from uavjax.agents.config import TrainConfig
 from uavjax.plot import moving_average, plot_rewards, plot_success
+from uavjax.runlog import RunLog
 
 # Scenario 1, no wind, targets 1-1.7 m from the start, 16 s episodes.
 NEAR = dict(scenario=1, wind=False, episode_length=80,
@@ -93,6 +94,22 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path, monkeypatch):
     # The run is done: resuming again changes nothing, a fresh start there is refused.
     with pytest.raises(checkpoint.CheckpointError, match="already holds a run"):
         training.train(TINY, whole, progress=False)
+
+
+def test_a_resumed_run_whose_log_has_fewer_columns_widens_it(tmp_path):
+    """A run started by an older version (fewer progress columns) resumes without losing
+    its rows or the new columns."""
+    (tmp_path / "progress.csv").write_text("step,eval_success\n0,0.5\n100,0.75\n200,1.0\n")
+    (tmp_path / "episodes.csv").write_text("step,return,success,collision,length\n")
+    log = RunLog(tmp_path, resume_step=100)
+    log.progress({"step": 300, "eval_success": 0.875, "updates": 12})
+    log.progress({"step": 400, "eval_success": 1.0, "updates": 16})
+    log.close()
+    assert read_rows(tmp_path / "progress.csv") == [
+        {"step": "0", "eval_success": "0.5", "updates": ""},
+        {"step": "100", "eval_success": "0.75", "updates": ""},
+        {"step": "300", "eval_success": "0.875", "updates": "12"},
+        {"step": "400", "eval_success": "1.0", "updates": "16"}]
 
 
 def test_checkpoint_round_trip_and_load_policy(tmp_path):

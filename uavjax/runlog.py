@@ -43,6 +43,12 @@ class RunLog:
             self._progress_fields = list(row)
             with self.progress_path.open("w", newline="") as f:
                 csv.DictWriter(f, self._progress_fields).writeheader()
+        new = [k for k in row if k not in self._progress_fields]
+        if new:  # a run resumed by a newer version logs more columns: widen the file
+            self._progress_fields += new
+            with self.progress_path.open() as f:
+                rows = list(csv.DictReader(f))
+            _rewrite(self.progress_path, self._progress_fields, rows)
         with self.progress_path.open("a", newline="") as f:
             csv.DictWriter(f, self._progress_fields).writerow(row)
         step = int(row["step"])
@@ -84,8 +90,15 @@ def _truncate_after(path: Path, step: int) -> None:
     if not rows:
         return
     col = rows[0].index("step")
-    keep = [rows[0]] + [r for r in rows[1:] if r and int(float(r[col])) <= step]
+    keep = [r for r in rows[1:] if r and int(float(r[col])) <= step]
+    _rewrite(path, rows[0], [dict(zip(rows[0], r)) for r in keep])
+
+
+def _rewrite(path: Path, fields: list[str], rows: list[dict]) -> None:
+    """Replace the CSV at `path` atomically (missing entries empty)."""
     tmp = path.with_suffix(".tmp")
     with tmp.open("w", newline="") as f:
-        csv.writer(f).writerows(keep)
+        writer = csv.DictWriter(f, fields, restval="")
+        writer.writeheader()
+        writer.writerows(rows)
     tmp.replace(path)
