@@ -83,15 +83,6 @@ def _evaluate(prog: str, env, args, seed: int, policy=None, run_dir=None):
         cli.fail(prog, str(err))
 
 
-def _env(prog: str, scenario: int, task: str, args):
-    from uavjax import sweep
-
-    try:
-        return sweep.make_env(scenario, task, not args.no_wind, args.episode_length)
-    except ValueError as err:
-        cli.fail(prog, str(err))
-
-
 def single(prog: str, args, seed: int, run_dir: Path | None) -> int:
     from uavjax import plot, sweep
 
@@ -104,7 +95,8 @@ def single(prog: str, args, seed: int, run_dir: Path | None) -> int:
             cli.fail(prog, f"{run_dir} is a {sweep.approach_of(policy.config)} run, not "
                            f"{args.approach}")
     scenario = args.scenario or (policy.config.scenario if policy is not None else 2)
-    env = _env(prog, scenario, args.task or "nav", args)
+    env = cli.make_env(prog, args, scenario=scenario, task=args.task or "nav",
+                       episode_length=args.episode_length)
     result = _evaluate(prog, env, args, seed, policy, run_dir)
     print(sweep.format_result(result))
     out = args.out or (run_dir / "eval" if run_dir is not None else Path("runs") / sweep.BUG2)
@@ -135,17 +127,18 @@ def paper(prog: str, args, seed: int) -> int:
                            f"{run_dir}")
         given[key] = run_dir
     runs.update(given)
-    policies = {key: _load(prog, run_dir) for key, run_dir in sorted(runs.items())
-                if key[1] in args.scenarios}
+    policies = {}
     for (approach, scenario), run_dir in sorted(runs.items()):
         if scenario in args.scenarios:
+            policies[(approach, scenario)] = _load(prog, run_dir)
             print(f"{approach:9s} scenario {scenario}: {run_dir} (checkpoint step "
                   f"{checkpoint.latest_step(run_dir)})")
     out = args.out or Path("docs") / "paper"
     results: dict[tuple[int, str, str], sweep.Result | None] = {}
     for task in args.tasks:
         for scenario in args.scenarios:
-            env = _env(prog, scenario, task, args)
+            env = cli.make_env(prog, args, scenario=scenario, task=task,
+                               episode_length=args.episode_length)
             panels = []
             for approach in sweep.ORDER:
                 key = (approach, scenario)
@@ -172,7 +165,7 @@ def paper(prog: str, args, seed: int) -> int:
     (out / "tables.md").write_text(
         f"Evaluation seed {seed}, {args.trials} trials per approach and setting, wind "
         f"{'off' if args.no_wind else 'on'}; `python eval.py --paper` at commit "
-        f"{done[0].summary()['commit'] if done else None}.\n\n" + tables)
+        f"{sweep.commit()}.\n\n" + tables)
     print(tables)
     print(f"wrote {out / 'tables.md'}, {out / 'results.json'}, trials/ and figures in {out}")
     return 0

@@ -85,11 +85,12 @@ def add_env_arguments(parser: argparse.ArgumentParser, defaults: bool = True,
 
 
 def make_env(prog: str, args: argparse.Namespace, **overrides):
-    """The env named by `add_env_arguments`' options; a bad value exits with one line."""
+    """The env named by `add_env_arguments`' options (`overrides` win, scenario and task
+    included); a bad value exits with one line."""
     import uavjax.envs as envs  # imported late: --help and bad input stay instant
 
+    kw = dict(scenario=args.scenario, task=args.task, wind=not args.no_wind) | overrides
     try:
-        return envs.make(scenario=args.scenario, task=args.task, wind=not args.no_wind,
-                         **overrides)
+        return envs.make(**kw)
     except ValueError as err:
         fail(prog, str(err))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import json
 import math
 import subprocess
@@ -87,7 +88,7 @@ class Result:
                if f.name != "stats"}
         out["metrics"] = {k: None if isinstance(v, float) and not math.isfinite(v) else v
                           for k, v in self.metrics.items()}
-        return out | {"commit": _commit()}
+        return out | {"commit": commit()}
 
 
 def metrics(stats: evaluation.EpisodeStats, ctrl_dt: float, num_targets: int) -> dict:
@@ -105,12 +106,6 @@ def metrics(stats: evaluation.EpisodeStats, ctrl_dt: float, num_targets: int) ->
     for key in ("success", "collision", "timeout"):
         m[f"n_{key}"] = int((np.asarray(getattr(stats, key)) > 0).sum())
     return m
-
-
-def make_env(scenario: int, task: str, wind: bool, episode_length: int | None = None):
-    """The paper's evaluation env of a setting (fixed start, paper reward)."""
-    kw = {} if episode_length is None else {"episode_length": episode_length}
-    return envs.make(scenario=scenario, task=task, wind=wind, **kw)
 
 
 def check_policy(policy: Policy, env, run_dir) -> None:
@@ -166,7 +161,9 @@ def find_runs(root: Path) -> dict[tuple[str, int], Path]:
 
 
 # Output ---------------------------------------------------------------------------------
-def _commit() -> str | None:
+@functools.cache
+def commit() -> str | None:
+    """The git commit of this checkout (once per process), or None outside git."""
     try:
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                              text=True, cwd=Path(__file__).parent, timeout=10)
