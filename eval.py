@@ -1,8 +1,8 @@
-"""Evaluate trained policies and BUG2 with the paper's protocol (SPEC section 6).
+"""Evaluate trained policies and BUG2 with the paper's protocol (docs/design.md, "Evaluation").
 
     python eval.py --run-dir runs/3DDC-D-s2-nav [--scenario 2] [--task waypoint] [--trials 100]
     python eval.py --approach bug2 [--scenario 2] [--task nav]
-    python eval.py --paper [--runs runs] [--run-dir DIR ...] [--out docs/paper]
+    python eval.py --paper [--runs runs] [--run-dir DIR ...] [--out runs/paper]
 
 All trials of an approach are one jitted batched rollout, and every approach sees the same
 seeded targets and wind (--seed picks the set). One evaluation prints its table and writes
@@ -11,7 +11,9 @@ seeded targets and wind (--seed picks the set). One evaluation prints its table 
 sweep, 2 scenarios x 2 tasks x 5 approaches (an agent per scenario, flown on both tasks, as
 in the paper), with the run of each (approach, scenario) given by --run-dir or found under
 --runs (the one trained longest), and writes tables.md (the paper's Tables 1 and 2, ours
-beside theirs), results.json, trials/*.csv and one trajectory figure per setting.
+beside theirs), results.json, trials/*.csv and one trajectory figure per setting to --out
+(default runs/paper; `--out docs/paper` publishes them in the repository). Existing results
+are never replaced without --overwrite.
 """
 
 from __future__ import annotations
@@ -22,9 +24,14 @@ from pathlib import Path
 from uavjax import cli
 
 BUG2_NAMES = ("bug2", "3DBUG2")
+PAPER_OUT = Path("runs") / "paper"
+# The environment options of an evaluation; every other EnvConfig field is the paper's.
+ENV_OPTIONS = ("scenario", "task", "wind", "episode_length")
 
 
 def main(argv: list[str] | None = None) -> int:
+    from uavjax.envs.config import EnvConfig
+
     parser = cli.Parser(prog="eval.py", description=__doc__,
                         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--run-dir", action="append", default=[], type=Path,
@@ -32,36 +39,42 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--approach", default=None,
                         help="bug2 (or 3DBUG2); with --run-dir, a check of the run's approach")
     parser.add_argument("--trials", type=cli.positive_int, default=100, help="default 100")
-    parser.add_argument("--episode-length", type=cli.positive_int, default=None,
-                        help="time limit in control steps (default: the task's, 500 or 2000)")
+    parser.add_argument("--seed", type=cli.integer, default=0,
+                        help="seed of the trial set: targets, wind (default 0)")
     parser.add_argument("--out", type=Path, default=None, help="output folder")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace results already in the output folder")
     parser.add_argument("--no-figure", action="store_true", help="skip the trajectory PNGs")
     parser.add_argument("--paper", action="store_true", help="the whole sweep of the paper")
-    parser.add_argument("--runs", type=Path, default=Path("runs"),
+    parser.add_argument("--runs", type=Path, default=None,
                         help="--paper: folder searched for runs (default runs)")
     parser.add_argument("--scenarios", type=int, nargs="+", choices=(1, 2), default=(1, 2),
                         help="--paper: scenarios to sweep (default 1 2)")
     parser.add_argument("--tasks", nargs="+", choices=("nav", "waypoint"),
                         default=("nav", "waypoint"), help="--paper: tasks (default both)")
-    # Unset: the run's scenario (2 for BUG2), nav, seed 0.
-    cli.add_env_arguments(parser, defaults=False, show_defaults=False)
+    env_options = cli.add_config_arguments(
+        parser, EnvConfig, only=ENV_OPTIONS, title="environment (unset: the run's scenario, "
+        "or 2 for BUG2; nav; wind on; the task's time limit)",
+        defaults=dict.fromkeys(ENV_OPTIONS))
     args = parser.parse_args(argv)
-    seed = 0 if args.seed is None else args.seed
+    env = cli.given_options(args, env_options)
     for run_dir in args.run_dir:
         if not run_dir.is_dir():
             cli.fail(parser.prog, f"run directory not found: {run_dir}")
     if args.paper:
-        if args.scenario is not None or args.task is not None or args.approach is not None:
+        if {"scenario", "task"} & set(env) or args.approach is not None:
             cli.fail(parser.prog, "--paper sweeps every approach: use --scenarios and --tasks "
                                   "instead of --scenario, --task and --approach")
-        return paper(parser.prog, args, seed)
+        return paper(parser.prog, args, env)
+    if args.runs is not None:
+        cli.fail(parser.prog, "--runs goes with --paper")
     if len(args.run_dir) > 1:
         cli.fail(parser.prog, "one --run-dir at a time (or --paper for a sweep)")
     bug2 = args.approach in BUG2_NAMES
     if bug2 == bool(args.run_dir):
         cli.fail(parser.prog, "give --run-dir RUN (a trained policy) or --approach bug2, or "
                               "--paper" if not bug2 else "--approach bug2 takes no --run-dir")
-    return single(parser.prog, args, seed, None if bug2 else args.run_dir[0])
+    return single(parser.prog, args, env, None if bug2 else args.run_dir[0])
 
 
 def _load(prog: str, run_dir: Path):
@@ -74,35 +87,39 @@ def _load(prog: str, run_dir: Path):
         cli.fail(prog, str(err))
 
 
-def _evaluate(prog: str, env, args, seed: int, policy=None, run_dir=None):
-    from uavjax import checkpoint, sweep
+def _evaluate(prog: str, env, args, policy=None, run_dir=None):
+    from uavjax import checkpoint, protocol
 
     try:
-        return sweep.evaluate(env, args.trials, seed, policy, run_dir)
+        return protocol.evaluate(env, args.trials, args.seed, policy, run_dir)
     except checkpoint.CheckpointError as err:
         cli.fail(prog, str(err))
 
 
-def single(prog: str, args, seed: int, run_dir: Path | None) -> int:
-    from uavjax import plot, sweep
+def single(prog: str, args, env_fields: dict, run_dir: Path | None) -> int:
+    from uavjax import plot, protocol
+    from uavjax.agents.config import APPROACHES, approach_of
 
+    if args.approach is not None and args.approach not in BUG2_NAMES + tuple(APPROACHES):
+        cli.fail(prog, f"unknown approach {args.approach!r}: choose bug2 or one of "
+                       f"{', '.join(APPROACHES)}")
     policy = None if run_dir is None else _load(prog, run_dir)
     if policy is not None and args.approach is not None:
-        if args.approach not in cli.APPROACHES:
-            cli.fail(prog, f"unknown approach {args.approach!r}: choose bug2 or one of "
-                           f"{', '.join(cli.APPROACHES)}")
-        if sweep.approach_of(policy.config) != args.approach:
-            cli.fail(prog, f"{run_dir} is a {sweep.approach_of(policy.config)} run, not "
+        if approach_of(policy.config) != args.approach:
+            cli.fail(prog, f"{run_dir} is a {approach_of(policy.config)} run, not "
                            f"{args.approach}")
-    scenario = args.scenario or (policy.config.scenario if policy is not None else 2)
-    env = cli.make_env(prog, args, scenario=scenario, task=args.task or "nav",
-                       episode_length=args.episode_length)
-    result = _evaluate(prog, env, args, seed, policy, run_dir)
-    print(sweep.format_result(result))
-    out = args.out or (run_dir / "eval" if run_dir is not None else Path("runs") / sweep.BUG2)
-    stem = f"{result.approach}-s{result.scenario}-{result.task}-seed{seed}"
-    written = [sweep.write_json([result], out / f"{stem}.json"),
-               sweep.write_trials(result, out / f"{stem}.csv", env.dt)]
+    scenario = env_fields.get("scenario") or (policy.config.env.scenario if policy else 2)
+    fields = {"task": "nav"} | env_fields | {"scenario": scenario}
+    approach = approach_of(policy.config) if policy else protocol.BUG2
+    out = args.out or (run_dir / "eval" if run_dir is not None else Path("runs") / protocol.BUG2)
+    stem = f"{approach}-s{scenario}-{fields['task']}-seed{args.seed}"
+    names = [f"{stem}.{ext}" for ext in ("json", "csv") + (() if args.no_figure else ("png",))]
+    cli.check_new_output(prog, out, "output folder", args.overwrite, names)
+    env = cli.make_env(prog, fields)
+    result = _evaluate(prog, env, args, policy, run_dir)
+    print(protocol.format_result(result))
+    written = [protocol.write_json([result], out / f"{stem}.json"),
+               protocol.write_trials(result, out / f"{stem}.csv", env.dt)]
     if not args.no_figure:
         written.append(plot.plot_trajectories(
             [(f"{result.approach}, scenario {scenario}, {result.task}", result.stats)],
@@ -111,17 +128,24 @@ def single(prog: str, args, seed: int, run_dir: Path | None) -> int:
     return 0
 
 
-def paper(prog: str, args, seed: int) -> int:
-    from uavjax import checkpoint, plot, sweep
+def paper(prog: str, args, env_fields: dict) -> int:
+    from uavjax import checkpoint, plot, protocol
+    from uavjax.agents.config import approach_of
 
-    runs = sweep.find_runs(args.runs) if args.runs.is_dir() else {}
+    runs_root = args.runs or Path("runs")
+    if not runs_root.is_dir() and (args.runs is not None or not args.run_dir):
+        cli.fail(prog, f"runs folder not found: {runs_root} (train first, or name the runs "
+                       "with --run-dir)")
+    out = args.out or PAPER_OUT
+    cli.check_new_output(prog, out, "output folder", args.overwrite)
+    runs = protocol.find_runs(runs_root) if runs_root.is_dir() else {}
     given: dict[tuple[str, int], Path] = {}
     for run_dir in args.run_dir:
         try:
             cfg = checkpoint.read_config(run_dir)
         except checkpoint.CheckpointError as err:
             cli.fail(prog, str(err))
-        key = (sweep.approach_of(cfg), cfg.scenario)
+        key = (approach_of(cfg), cfg.env.scenario)
         if key in given:
             cli.fail(prog, f"two runs for {key[0]} in scenario {key[1]}: {given[key]} and "
                            f"{run_dir}")
@@ -133,39 +157,38 @@ def paper(prog: str, args, seed: int) -> int:
             policies[(approach, scenario)] = _load(prog, run_dir)
             print(f"{approach:9s} scenario {scenario}: {run_dir} (checkpoint step "
                   f"{checkpoint.latest_step(run_dir)})")
-    out = args.out or Path("docs") / "paper"
-    results: dict[tuple[int, str, str], sweep.Result | None] = {}
+    results: dict[tuple[int, str, str], protocol.Result | None] = {}
     for task in args.tasks:
         for scenario in args.scenarios:
-            env = cli.make_env(prog, args, scenario=scenario, task=task,
-                               episode_length=args.episode_length)
+            env = cli.make_env(prog, env_fields | {"scenario": scenario, "task": task})
             panels = []
-            for approach in sweep.ORDER:
+            for approach in protocol.ORDER:
                 key = (approach, scenario)
-                if approach != sweep.BUG2 and key not in policies:
+                if approach != protocol.BUG2 and key not in policies:
                     print(f"scenario {scenario} {task:8s} {approach:9s}: no run found, skipped")
                     results[(scenario, task, approach)] = None
                     continue
-                r = _evaluate(prog, env, args, seed, policies.get(key), runs.get(key))
+                r = _evaluate(prog, env, args, policies.get(key), runs.get(key))
                 results[(scenario, task, approach)] = r
                 m = r.metrics
                 print(f"scenario {scenario} {task:8s} {approach:9s}: success "
                       f"{100 * m['success']:3.0f} %, waypoints {m['waypoint_pct']:5.1f} %, "
                       f"time {m['time_all']:6.1f} s, {m['n_collision']} collisions, "
                       f"{m['n_timeout']} time-outs ({r.wall_s} s)", flush=True)
-                sweep.write_trials(r, out / "trials" / f"{approach}-s{scenario}-{task}.csv",
-                                   env.dt)
+                protocol.write_trials(
+                    r, out / "trials" / f"{approach}-s{scenario}-{task}.csv", env.dt)
                 panels.append((f"{approach}: {100 * m['success']:.0f} % success", r.stats))
             if panels and not args.no_figure:
                 plot.plot_trajectories(panels, env.config,
                                        out / f"trajectories-s{scenario}-{task}.png")
     done = [r for r in results.values() if r is not None]
-    sweep.write_json(done, out / "results.json")
-    tables = sweep.markdown_tables(results)
+    protocol.write_json(done, out / "results.json")
+    tables = protocol.markdown_tables(results)
+    wind = env_fields.get("wind", True)
     (out / "tables.md").write_text(
-        f"Evaluation seed {seed}, {args.trials} trials per approach and setting, wind "
-        f"{'off' if args.no_wind else 'on'}; `python eval.py --paper` at commit "
-        f"{sweep.commit()}.\n\n" + tables)
+        f"Evaluation seed {args.seed}, {args.trials} trials per approach and setting, wind "
+        f"{'on' if wind else 'off'}; `python eval.py --paper` at commit "
+        f"{protocol.commit()}.\n\n" + tables)
     print(tables)
     print(f"wrote {out / 'tables.md'}, {out / 'results.json'}, trials/ and figures in {out}")
     return 0

@@ -19,7 +19,11 @@ from uavjax import cli
 
 def main(argv: list[str] | None = None) -> int:
     parser = cli.Parser(prog="examples/brax_sac.py", description=__doc__.splitlines()[0])
-    cli.add_env_arguments(parser)
+    from uavjax.envs.config import EnvConfig
+
+    env_options = cli.add_config_arguments(parser, EnvConfig, only=("scenario", "task", "wind"),
+                                           title="environment")
+    parser.add_argument("--seed", type=cli.integer, default=0, help="seed (default 0)")
     parser.add_argument("--total-steps", type=cli.positive_int, default=300_000)
     parser.add_argument("--episode-length", type=cli.positive_int, default=150)
     parser.add_argument("--num-envs", type=cli.positive_int, default=64)
@@ -33,7 +37,8 @@ def main(argv: list[str] | None = None) -> int:
 
     import uavjax.envs as envs
 
-    env = cli.make_env(parser.prog, args, episode_length=args.episode_length)
+    env = cli.make_env(parser.prog, cli.given_options(args, env_options)
+                       | {"episode_length": args.episode_length})
     start = time.time()
 
     rows = []

@@ -1,4 +1,4 @@
-<!-- The closed arena of SPEC section 1: interior x, y in [-4.9, 4.9] m, walls 0.2 m thick
+<!-- The closed arena of docs/design.md: interior x, y in [-4.9, 4.9] m, walls 0.2 m thick
      centred at +-5 m, floor at z = 0, a see-through ceiling at 5 m. Static geoms with
      materials (mjx.ray needs one) that the lidar sees. Included by scenario_*.xml. -->
 <mujoco model="arena">

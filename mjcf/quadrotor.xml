@@ -1,4 +1,4 @@
-<!-- The uavjax quadrotor (SPEC section 2): a free-joint rigid body of 1.93 kg with
+<!-- The uavjax quadrotor (docs/design.md): a free-joint rigid body of 1.93 kg with
      inertia diag(0.0348, 0.0459, 0.0807) kg m^2, four rotors on 0.279 m arms in X
      configuration, one thrust actuator per rotor site (yaw torque 0.016 x thrust,
      alternating sign, in the style of MuJoCo Menagerie's skydio_x2) and a lidar site on

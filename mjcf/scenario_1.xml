@@ -1,9 +1,9 @@
-<!-- Scenario 1 (SPEC section 1): the empty arena.
+<!-- Scenario 1 (docs/design.md): the empty arena.
      python -m mujoco.viewer --mjcf mjcf/scenario_1.xml -->
 <mujoco model="uavjax scenario 1">
   <compiler angle="radian"/>
   <!-- Physics at 100 Hz (Gazebo's step). Contacts and constraints are off: collisions are
-       judged by the lidar and the altitude limits (SPEC section 4). The model has no springs
+       judged by the lidar and the altitude limits (docs/design.md). The model has no springs
        or dampers, and the controller clips its own rotor commands, so those passes are off. -->
   <option timestep="0.01" gravity="0 0 -9.81">
     <flag contact="disable" constraint="disable" spring="disable" damper="disable" eulerdamp="disable" clampctrl="disable"/>

@@ -1,4 +1,4 @@
-<!-- Scenario 2 (SPEC section 1): scenario 1's arena plus four drilling risers of radius
+<!-- Scenario 2 (docs/design.md): scenario 1's arena plus four drilling risers of radius
      0.6 m at (+-2, +-2). mjx.ray does not intersect cylinders, so the risers are capsules
      whose hemispherical caps lie below the floor and above the ceiling: inside the flight
      volume (0.2 <= z <= 4.8) each is an exact vertical cylinder.

@@ -13,6 +13,22 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 import uavjax.envs as envs  # noqa: E402
+from uavjax.agents.config import TrainConfig  # noqa: E402
+
+# Scenario 1, no wind, targets 1-1.7 m from the start, 16 s episodes: an easy case that a
+# short run learns (test_training) and train.py runs end to end (test_cli) with the same
+# shapes, so that the two share one compiled trainer.
+NEAR = envs.EnvConfig(scenario=1, wind=False, episode_length=80, target_xy_range=1.2,
+                      target_z_range=(2.2, 2.8))
+
+
+def learning_config(algo: str, **kw) -> TrainConfig:
+    return TrainConfig(**{
+        "algo": algo, "total_steps": 32_000, "num_envs": 16, "chunk_steps": 50,
+        "updates_per_step": 4, "batch_size": 64, "seq_len": 4, "burn_in": 2,
+        "buffer_size": 32_000, "learning_starts": 2_000, "eval_every": 16_000,
+        "eval_episodes": 64, "mlp_hidden": 128, "actor_lr": 1e-3, "critic_lr": 1e-3,
+        "env": NEAR, **kw})
 
 
 class Jitted:
@@ -34,6 +50,18 @@ def jitted(scenario=1, task="nav", wind=False, **kw) -> Jitted:
     if key not in _CACHE:
         _CACHE[key] = Jitted(envs.make(scenario=scenario, task=task, wind=wind, **kw))
     return _CACHE[key]
+
+
+_WRAPPED = {}
+
+
+def wrapped(j: Jitted, episode_length: int):
+    """(reset, step) of `j.env` wrapped for training, jitted once per session."""
+    key = (id(j), episode_length)
+    if key not in _WRAPPED:
+        env = envs.wrap_for_training(j.env, episode_length=episode_length)
+        _WRAPPED[key] = (jax.jit(env.reset), jax.jit(env.step))
+    return _WRAPPED[key]
 
 
 @pytest.fixture(scope="session")

@@ -12,14 +12,15 @@ import uavjax.envs as envs
 from uavjax.agents.config import TrainConfig
 from uavjax.agents.learner import make_agent
 from uavjax.agents.replay import Transition, make_buffer, unroll
+from uavjax.envs import observation
 
 ENV = envs.make_config(scenario=1, wind=False)
-OBS = ENV.num_beams + 6
+OBS = observation.size(ENV)
 
 
 def agent_for(algo, net, **kw):
     cfg = TrainConfig(algo=algo, net=net, mlp_hidden=32, batch_size=24, **kw).resolve()
-    return make_agent(cfg, ENV, OBS)
+    return make_agent(cfg, ENV)
 
 
 def sequences(key, batch, length, first=None, terminal=None, carry=None):
@@ -166,9 +167,11 @@ def test_updates_stay_finite_and_fit_the_critic(algo, net):
     for value in jax.tree.leaves((new, m)):
         assert np.all(np.isfinite(value))
     assert float(m["critic_loss"][-20:].mean()) < 0.5 * float(m["critic_loss"][:20].mean())
-    moved = jax.tree.map(lambda a, b: float(jnp.abs(a - b).max()), new.target_critic,
-                         params.target_critic)
-    assert max(jax.tree.leaves(moved)) > 0
+    # The target critic trails the online one: 300 updates of tau moved it most of the way
+    # from where both started towards where the online critic went.
+    gap = lambda a, b: float(sum(jnp.sum(jnp.square(x - y))  # noqa: E731
+                                 for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b))))
+    assert 0 < gap(new.target_critic, new.critic) < 0.8 * gap(params.critic, new.critic)
     if algo == "sac":
         assert float(m["alpha"][-1]) != pytest.approx(cfg.init_alpha)
 
@@ -195,9 +198,9 @@ def test_config_defaults_follow_the_paper():
     assert (td3.policy_noise, td3.noise_clip, TrainConfig().target_entropy) == (0.2, 0.5, -3.0)
     ddpg = TrainConfig(algo="ddpg").resolve()
     assert (ddpg.net, ddpg.seq_len, ddpg.burn_in) == ("mlp", 1, 0)
-    agent = make_agent(ddpg, ENV, OBS)
+    agent = make_agent(ddpg, ENV)
     assert agent.critic.heads == 1 and agent.critic.hidden == (512,) * 3
     assert agent.actor.hidden == (512,) * 3
-    sac = make_agent(TrainConfig(algo="sac").resolve(), ENV, OBS)
+    sac = make_agent(TrainConfig(algo="sac").resolve(), ENV)
     assert sac.critic.heads == 2 and sac.critic.hidden == (512, 512) and sac.actor.out == 6
     assert dataclasses.asdict(TrainConfig.from_json(td3.to_json())) == dataclasses.asdict(td3)

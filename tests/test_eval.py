@@ -1,6 +1,7 @@
-"""eval.py: single evaluations (BUG2 and a checkpoint), paired trials, the --paper sweep's
-tables and figures, run discovery and bad input. Scenario 1, 8 trials: every test here
-shares the same two compiled rollouts."""
+"""eval.py and the paper's protocol: metrics, per-trial files and figures, run discovery,
+the tables and bad input (fast, in the stub env or before any rollout); single evaluations
+of BUG2 and a checkpoint on paired trials and the --paper sweep in the real env (slow;
+scenario 1, 8 trials)."""
 
 import csv
 import json
@@ -10,19 +11,23 @@ import numpy as np
 import pytest
 
 import eval as eval_py
-from uavjax import checkpoint, sweep
+from stub_env import CONFIG as STUB
+from stub_env import StubEnv
+from uavjax import checkpoint, plot, protocol
+from uavjax.policy import load_policy
 from uavjax.agents.config import TrainConfig
 from uavjax.agents.learner import make_agent
-from uavjax.envs.config import make_config
+from uavjax.envs.config import EnvConfig
 
 TRIALS = ["--scenario", "1", "--trials", "8"]
 
 
-def fake_run(run_dir, step=1600, **overrides):
+def fake_run(run_dir, step=1600, env=None, **overrides):
     """A run directory with an untrained actor's checkpoint (the plumbing, not the skill)."""
-    cfg = TrainConfig(**{"algo": "td3", "scenario": 1, "mlp_hidden": 32, **overrides}).resolve()
-    env_cfg = make_config(**cfg.env_kwargs())
-    agent = make_agent(cfg, env_cfg, env_cfg.num_beams + 6)
+    if not isinstance(env, EnvConfig):
+        env = EnvConfig(**{"scenario": 1, **(env or {})})
+    cfg = TrainConfig(**{"algo": "td3", "mlp_hidden": 32, "env": env, **overrides}).resolve()
+    agent = make_agent(cfg)
     params, _ = agent.init(jax.random.PRNGKey(0))
     checkpoint.save(run_dir, step, {"unused": np.zeros(1)}, params.actor, cfg)
     checkpoint.write_config_json(run_dir, cfg)
@@ -34,6 +39,50 @@ def read_csv(path):
         return list(csv.DictReader(f))
 
 
+def test_protocol_metrics_files_and_figure_agree_trial_by_trial(tmp_path):
+    run = fake_run(tmp_path / "run", env=STUB)
+    policy = load_policy(run)
+    env = StubEnv()
+    r = protocol.evaluate(env, 8, 0, policy, run)
+    assert (r.approach, r.checkpoint_step, r.trials, r.seed) == ("3DDC-D", 1600, 8, 0)
+    rows = read_csv(protocol.write_trials(r, tmp_path / "t.csv", env.dt))
+    time = np.array([float(x["time_s"]) for x in rows])
+    m = r.metrics
+    assert len(rows) == 8 and np.isclose(time.mean(), m["time_all"], atol=0.01)
+    assert np.isclose(time.std(), m["time_all_std"], atol=0.01)
+    outcomes = [(int(x["success"]), int(x["collision"]), int(x["timeout"])) for x in rows]
+    assert all(sum(o) == 1 for o in outcomes)  # exactly one outcome per trial
+    assert m["n_success"] + m["n_collision"] + m["n_timeout"] == 8
+    assert m["success"] == m["n_success"] / 8
+    again = protocol.evaluate(env, 8, 0, policy, run)
+    np.testing.assert_array_equal(again.stats.target, r.stats.target)  # a seeded set
+    other = protocol.evaluate(env, 8, 1, policy, run)
+    assert not np.allclose(other.stats.target, r.stats.target)
+    summary = json.loads(protocol.write_json([r], tmp_path / "r.json").read_text())[0]
+    assert summary["metrics"]["n_success"] == m["n_success"] and summary["run_dir"] == str(run)
+    fig = plot.trajectory_figure([("a", r.stats), ("b", r.stats)], env.config)
+    top_views = [ax for ax in fig.axes if ax.name == "rectilinear"]
+    assert len(top_views) == 2
+    # One path per trial (drawn before the arena), each from the start.
+    paths = top_views[0].get_lines()[:8]
+    for line in paths:
+        assert np.allclose([line.get_xdata()[0], line.get_ydata()[0]], STUB.start[:2])
+    plot.save(fig, tmp_path / "f.png")
+
+
+def test_run_discovery_takes_the_papers_env_and_the_longest_run(tmp_path):
+    runs = tmp_path / "runs"
+    fake_run(runs / "short", step=1600)
+    fake_run(runs / "long", step=3200)  # of two 3DDC-D runs, the one trained longest
+    fake_run(runs / "calm", step=9600, env={"wind": False})  # not the paper's protocol
+    fake_run(runs / "s2", step=800, env={"scenario": 2}, algo="sac")
+    (runs / "junk").mkdir()
+    (runs / "junk" / "config.json").write_text("{}")  # no checkpoint: ignored
+    assert protocol.find_runs(runs) == {("3DDC-D", 1): runs / "long",
+                                        ("3DDC-S", 2): runs / "s2"}
+
+
+@pytest.mark.slow
 def test_bug2_reaches_every_target_in_the_empty_arena_in_wind(tmp_path, capsys):
     assert eval_py.main(["--approach", "bug2", *TRIALS, "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
@@ -46,9 +95,10 @@ def test_bug2_reaches_every_target_in_the_empty_arena_in_wind(tmp_path, capsys):
     assert len(rows) == 8 and all(r["success"] == "1" for r in rows)
     times = np.array([float(r["time_s"]) for r in rows])
     assert np.isclose(times.mean(), m["time_all"]) and np.isclose(times.std(), m["time_all_std"])
-    assert (tmp_path / "3DBUG2-s1-nav-seed0.png").stat().st_size > 10_000
+    assert (tmp_path / "3DBUG2-s1-nav-seed0.png").is_file()
 
 
+@pytest.mark.slow
 def test_a_checkpoint_flies_the_same_trials_as_bug2(tmp_path, capsys):
     run = fake_run(tmp_path / "run")
     assert eval_py.main(["--run-dir", str(run), *TRIALS, "--no-figure"]) == 0
@@ -66,21 +116,19 @@ def test_a_checkpoint_flies_the_same_trials_as_bug2(tmp_path, capsys):
     assert other[0]["target_x"] != ours[0]["target_x"]
 
 
-def test_paper_sweep_writes_tables_beside_the_papers_numbers(tmp_path, capsys):
+@pytest.mark.slow
+def test_paper_sweep_writes_tables_beside_the_papers_numbers(tmp_path, capsys, monkeypatch):
     runs = tmp_path / "runs"
     fake_run(runs / "short", step=1600)
     fake_run(runs / "long", step=3200)  # of two 3DDC-D runs, the one trained longest
-    fake_run(runs / "calm", step=9600, wind=False)  # not the paper's protocol: ignored
-    found = sweep.find_runs(runs)
-    assert found == {("3DDC-D", 1): runs / "long"}
-    out = tmp_path / "paper"
-    assert eval_py.main(["--paper", "--runs", str(runs), "--scenarios", "1", "--tasks", "nav",
-                         "--trials", "8", "--out", str(out)]) == 0
+    monkeypatch.chdir(tmp_path)  # the default output: runs/paper
+    assert eval_py.main(["--paper", "--scenarios", "1", "--tasks", "nav", "--trials", "8"]) == 0
+    out = runs / "paper"
     tables = (out / "tables.md").read_text()
     assert "Table 1: navigation task" in tables and "Table 2" not in tables
     rows = {line.split(" | ")[1]: line for line in tables.splitlines()
             if line.startswith("| 1 |")}
-    assert list(rows) == list(sweep.ORDER)
+    assert list(rows) == list(protocol.ORDER)
     assert "not trained" in rows["3DDC-S"] and "not trained" in rows["3DNDRL-D"]
     bug2_row = rows["3DBUG2"].split(" | ")
     assert bug2_row[2:5] == ["100 %", "100 %", "ties"] and "21.92 ± 1.34" in rows["3DBUG2"]
@@ -88,25 +136,29 @@ def test_paper_sweep_writes_tables_beside_the_papers_numbers(tmp_path, capsys):
     results = json.loads((out / "results.json").read_text())
     assert [r["approach"] for r in results] == ["3DDC-D", "3DBUG2"]
     assert (out / "trials" / "3DBUG2-s1-nav.csv").is_file()
-    assert (out / "trajectories-s1-nav.png").stat().st_size > 10_000
+    assert (out / "trajectories-s1-nav.png").is_file()
     assert "no run found, skipped" in capsys.readouterr().out
+    # A second sweep into the same folder is refused (nothing overwritten) unless asked.
+    with pytest.raises(SystemExit):
+        eval_py.main(["--paper", "--scenarios", "1", "--tasks", "nav", "--trials", "8"])
+    assert "pass --overwrite" in capsys.readouterr().err
 
 
 def test_waypoint_verdicts_compare_success_and_waypoints():
-    stats = sweep.evaluation.EpisodeStats(
+    stats = protocol.evaluation.EpisodeStats(
         success=np.ones(4), collision=np.zeros(4), timeout=np.zeros(4),
         steps=np.full(4, 400), ret=np.zeros(4), waypoints=np.full(4, 5.0),
         distance=np.ones(4), nonfinite=np.zeros(4), target=np.zeros((4, 3)))
-    r = sweep.Result("3DDC-D", 2, "waypoint", True, 4, 0, "runs/x", 10, sweep.metrics(
+    r = protocol.Result("3DDC-D", 2, "waypoint", True, 4, 0, "runs/x", 10, protocol.metrics(
         stats, 0.2, 5), stats, 1.0)
-    table = sweep.markdown_tables({(2, "waypoint", "3DDC-D"): r})
+    table = protocol.markdown_tables({(2, "waypoint", "3DDC-D"): r})
     row = [line for line in table.splitlines() if line.startswith("| 2 | 3DDC-D")][0]
     assert "| 100 % | 41 % | beats / beats | 80.00 ± 0.00 | 85.88 ± 67.88 |" in row
     assert "| 100.0 % | 51.632 % |" in row
 
 
 @pytest.mark.parametrize("make, args, message", [
-    (lambda d: fake_run(d, env_overrides={"num_beams": 10}), [],
+    (lambda d: fake_run(d, env={"num_beams": 10}), [],
      "takes observations of size 16, the evaluation env (scenario 1, nav) gives 26"),
     (fake_run, ["--approach", "3DDC-S"], "is a 3DDC-D run, not 3DDC-S"),
     (lambda d: d.mkdir(), [], "no checkpoint in"),

@@ -1,12 +1,12 @@
-"""Reward and termination, each case constructed by hand (SPEC section 4)."""
+"""Reward and termination, each case constructed by hand (docs/design.md, "Reward")."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from conftest import jitted
-from uavjax.envs import WAYPOINTS, wrap_for_training
+from conftest import jitted, wrapped
+from uavjax.envs import WAYPOINTS
 
 HOVER = jnp.array([-1.0, 0.0, 0.0])  # zero speed, zero climb, zero yaw change
 
@@ -84,8 +84,7 @@ def test_collision_beats_arrival(nav1):
 
 
 def test_time_limit_is_truncation_not_termination(calm1):
-    env = wrap_for_training(calm1.env, episode_length=3)
-    reset, step = jax.jit(env.reset), jax.jit(env.step)
+    reset, step = wrapped(calm1, episode_length=3)
     s = reset(jax.random.split(jax.random.PRNGKey(0), 2))
     actions = jnp.tile(HOVER, (2, 1))
     first_targets = np.asarray(s.info["target"])
@@ -104,12 +103,12 @@ def test_time_limit_is_truncation_not_termination(calm1):
 
 
 def test_termination_is_not_truncation(calm1):
-    env = wrap_for_training(calm1.env, episode_length=50)
-    s = jax.jit(env.reset)(jax.random.split(jax.random.PRNGKey(0), 1))
-    qpos = s.data.qpos.at[0, 2].set(0.15)
-    s = jax.jit(env.step)(s.replace(pipeline_state=s.data.replace(qpos=qpos)),
-                          HOVER[None])
-    assert float(s.done[0]) == 1.0 and float(s.info["truncation"][0]) == 0.0
+    reset, step = wrapped(calm1, episode_length=3)  # shared with the test above
+    s = reset(jax.random.split(jax.random.PRNGKey(0), 2))
+    qpos = s.data.qpos.at[0, 2].set(0.15)  # env 0 below the altitude limit
+    s = step(s.replace(pipeline_state=s.data.replace(qpos=qpos)), jnp.tile(HOVER, (2, 1)))
+    np.testing.assert_array_equal(s.done, [1.0, 0.0])
+    np.testing.assert_array_equal(s.info["truncation"], 0.0)
     # final_obs keeps the last observation of the finished episode.
     assert float(s.info["final_obs"][0, 25]) != float(s.obs[0, 25])
 
@@ -135,15 +134,14 @@ def test_waypoints_advance_and_complete(scenario):
 
 def test_auto_reset_is_a_full_reset_with_fresh_wind(windy2):
     """A finished env restarts exactly as `reset` with its own next key: new target, new wind."""
-    env = wrap_for_training(windy2.env, episode_length=2)
-    s = jax.jit(env.reset)(jax.random.split(jax.random.PRNGKey(5), 3))
-    step = jax.jit(env.step)
+    reset, step = wrapped(windy2, episode_length=2)
+    s = reset(jax.random.split(jax.random.PRNGKey(5), 3))
     s = step(s, jnp.tile(HOVER, (3, 1)))
     rng_before = s.info["rng"]
     s = step(s, jnp.tile(HOVER, (3, 1)))
     np.testing.assert_array_equal(s.done, 1.0)
     keys = jax.vmap(lambda k: jax.random.fold_in(jax.random.split(k)[0], 1))(rng_before)
-    fresh = jax.vmap(windy2.env.reset)(keys)
+    fresh = jax.jit(jax.vmap(windy2.env.reset))(keys)
     np.testing.assert_array_equal(s.info["rng"], fresh.info["rng"])
     for key in ("target", "wind"):  # equal up to float32 rounding of another compilation
         np.testing.assert_allclose(s.info[key], fresh.info[key], rtol=1e-5, atol=1e-7)

@@ -1,5 +1,6 @@
-"""End to end: learning on an easy case, resume == uninterrupted, checkpoints refused when
-they do not fit, NaN stops training, load_policy, the reward plot."""
+"""The training loop end to end: resume == uninterrupted, checkpoints refused when they do
+not fit, NaN stops training, load_policy, the reward plot (all in the stub env, fast), and
+learning on an easy case of the real env (slow)."""
 
 import csv
 import dataclasses
@@ -11,18 +12,12 @@ import numpy as np
 import pytest
 
 import uavjax
-from uavjax import checkpoint, training
-from uavjax.agents.config import TrainConfig
-from uavjax.plot import moving_average, plot_rewards, plot_success
+from conftest import learning_config
+from stub_env import CONFIG as STUB
+from stub_env import TINY, StubEnv
+from uavjax import checkpoint, reliability, training
+from uavjax.plot import moving_average, reward_figure, success_figure
 from uavjax.runlog import RunLog
-
-# Scenario 1, no wind, targets 1-1.7 m from the start, 16 s episodes.
-NEAR = dict(scenario=1, wind=False, episode_length=80,
-            env_overrides={"target_xy_range": 1.2, "target_z_range": (2.2, 2.8)})
-# A few chunks of a tiny run (every run of one algo/net reuses the same compiled code).
-TINY = TrainConfig(total_steps=4 * 16 * 8, num_envs=8, chunk_steps=16, updates_per_step=1,
-                   batch_size=32, buffer_size=2048, learning_starts=64, eval_every=2 * 16 * 8,
-                   eval_episodes=8, mlp_hidden=32, **NEAR)
 
 
 def read_rows(path, drop=("wall_s", "steps_per_s")):
@@ -30,15 +25,18 @@ def read_rows(path, drop=("wall_s", "steps_per_s")):
         return [{k: v for k, v in row.items() if k not in drop} for row in csv.DictReader(f)]
 
 
+def train(cfg, run_dir, **kw):
+    return training.train(cfg, run_dir, progress=False, env=StubEnv(cfg.env), **kw)
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", ["td3", "sac"])
 def test_short_run_learns_to_reach_near_targets(algo, tmp_path):
-    """32 000 transitions, 8 000 updates of small nets: the deterministic evaluation on 64
+    """The real env, scenario 1, no wind, targets 1-1.7 m from the start (conftest.NEAR).
+    32 000 transitions, 8 000 updates of small nets: the deterministic evaluation on 64
     fixed episodes goes from the untrained policy's (0-15 %) to most of them (measured: 100 %
     for both at 20 800 transitions)."""
-    cfg = TrainConfig(algo=algo, total_steps=32_000, num_envs=16, chunk_steps=50,
-                      updates_per_step=4, batch_size=64, seq_len=4, burn_in=2,
-                      buffer_size=32_000, learning_starts=2_000, eval_every=16_000,
-                      eval_episodes=64, mlp_hidden=128, actor_lr=1e-3, critic_lr=1e-3, **NEAR)
+    cfg = learning_config(algo)
     final = training.train(cfg, tmp_path, progress=False)
     rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
     untrained = float(rows[0]["eval_success"])
@@ -46,25 +44,40 @@ def test_short_run_learns_to_reach_near_targets(algo, tmp_path):
     assert final["eval_success"] >= max(0.7, untrained + 0.5), rows
 
 
-@pytest.mark.parametrize("algo, net", [("ddpg", "mlp"), ("sac", "mlp"), ("td3", "mlp"),
-                                       ("ddpg", "lstm")])
-def test_every_algorithm_and_net_trains_on_the_env_without_nan(algo, net):
-    """A few hundred env steps with updates (td3/sac with lstm run in the tests above)."""
+@pytest.mark.parametrize("algo, net", [("td3", "lstm"), ("sac", "lstm"), ("ddpg", "mlp"),
+                                       ("sac", "mlp"), ("td3", "mlp"), ("ddpg", "lstm")])
+def test_every_algorithm_and_net_trains_without_nan(algo, net):
     cfg = dataclasses.replace(TINY, algo=algo, net=net, learning_starts=0).resolve()
-    trainer = training.make_trainer(cfg)
+    trainer = training.make_trainer(cfg, StubEnv(cfg.env))
     ts = trainer.init()
+    learned = 0
     for _ in range(3):
         ts, out = trainer.chunk(ts)
         assert bool(out["finite"]) and float(out["learned"]) > 0
+        learned += int(out["learned"])
         for key in training.LOSSES:
             assert np.isfinite(out[key])
-    assert int(ts.updates) > 0 and int(ts.env_steps) == 3 * cfg.chunk_steps
+    # Learning starts once the buffer holds a whole sequence (burn-in + L steps).
+    assert learned == 3 * cfg.chunk_steps - cfg.sample_length + 1
+    assert int(ts.updates) == learned * cfg.updates_per_step
+    assert int(ts.env_steps) == 3 * cfg.chunk_steps
     jax.tree.map(lambda x: np.testing.assert_array_equal(np.isfinite(x), True), ts.params)
+
+
+def test_same_seed_same_run_other_seed_other_run(tmp_path):
+    cfg = dataclasses.replace(TINY, total_steps=2 * 16 * 8)
+    for name, seed in (("a", 0), ("b", 0), ("c", 1)):
+        train(dataclasses.replace(cfg, seed=seed), tmp_path / name)
+    a, b, c = (read_rows(tmp_path / n / "episodes.csv") for n in "abc")
+    assert a == b and a != c
+    # The comparison that `python -m uavjax.reliability kill` makes: logs and every leaf.
+    assert reliability._same_run(tmp_path / "a", tmp_path / "b") == []
+    assert "episodes.csv differs" in reliability._same_run(tmp_path / "a", tmp_path / "c")
 
 
 def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path, monkeypatch):
     whole, killed = tmp_path / "whole", tmp_path / "killed"
-    training.train(TINY, whole, progress=False)
+    train(TINY, whole)
 
     real_save = checkpoint.save
     calls = []
@@ -77,23 +90,22 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path, monkeypatch):
 
     monkeypatch.setattr(checkpoint, "save", save_then_die)
     with pytest.raises(KeyboardInterrupt):
-        training.train(TINY, killed, progress=False)
+        train(TINY, killed)
     monkeypatch.setattr(checkpoint, "save", real_save)
     assert checkpoint.latest_step(killed) == calls[0] < TINY.total_steps
-    training.train(TINY, killed, resume=True, progress=False)
+    train(TINY, killed, resume=True)
 
     assert checkpoint.latest_step(killed) == checkpoint.latest_step(whole) == TINY.total_steps
     for name in ("progress.csv", "episodes.csv"):
         assert read_rows(killed / name) == read_rows(whole / name)
-    trainer = training.make_trainer(TINY.resolve())
-    template = trainer.init()
+    template = training.make_trainer(TINY.resolve(), StubEnv()).init()
     _, a = checkpoint.restore_state(whole, template)
     _, b = checkpoint.restore_state(killed, template)
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
         np.testing.assert_array_equal(x, y)
-    # The run is done: resuming again changes nothing, a fresh start there is refused.
+    # The run is done: a fresh start there is refused.
     with pytest.raises(checkpoint.CheckpointError, match="already holds a run"):
-        training.train(TINY, whole, progress=False)
+        train(TINY, whole)
 
 
 def test_a_resumed_run_whose_log_has_fewer_columns_widens_it(tmp_path):
@@ -114,39 +126,44 @@ def test_a_resumed_run_whose_log_has_fewer_columns_widens_it(tmp_path):
 
 def test_checkpoint_round_trip_and_load_policy(tmp_path):
     cfg = dataclasses.replace(TINY, total_steps=2 * 16 * 8)
-    training.train(cfg, tmp_path, progress=False)
-    trainer = training.make_trainer(cfg.resolve())
+    train(cfg, tmp_path)
+    trainer = training.make_trainer(cfg.resolve(), StubEnv())
     step, state = checkpoint.restore_state(tmp_path, trainer.init())
     assert step == cfg.total_steps and int(state.env_steps) * cfg.num_envs == step
 
     policy = uavjax.load_policy(tmp_path)
-    assert policy.config.algo == "td3" and policy.config.net == "lstm"
-    obs = jax.random.uniform(jax.random.PRNGKey(0), (5, 26), maxval=3.0)
+    assert policy.config == cfg.resolve() and policy.obs_size == 10
+    obs = jax.random.uniform(jax.random.PRNGKey(0), (5, 10), maxval=3.0)
     action, carry = policy(obs, policy.initial_carry((5,)))
-    expected, expected_carry = trainer.policy(state.params.actor, obs, trainer.agent.initial_carry((5,)))
+    expected, _ = trainer.policy(state.params.actor, obs, trainer.agent.initial_carry((5,)))
     np.testing.assert_allclose(action, expected, atol=1e-6)
     assert action.shape == (5, 3) and np.all(np.abs(action) <= 1)
     single, _ = policy(obs[0])  # one observation, carry defaults to zeros
     np.testing.assert_allclose(single, action[0], atol=1e-6)
     _, carry2 = policy(obs, carry)  # the carry moves on
     assert not np.allclose(carry2[1], carry[1])
-    with pytest.raises(ValueError, match="observations of size 26"):
-        policy(jnp.zeros((4, 20)))
+    with pytest.raises(ValueError, match="observations of size 10"):
+        policy(jnp.zeros((4, 26)))
 
 
 def test_mismatched_missing_or_corrupt_checkpoints_are_refused(tmp_path):
     cfg = dataclasses.replace(TINY, total_steps=2 * 16 * 8)
     run = tmp_path / "run"
-    training.train(cfg, run, progress=False)
+    train(cfg, run)
     for other, field in ((dataclasses.replace(cfg, algo="sac"), "algo"),
                          (dataclasses.replace(cfg, net="mlp", seq_len=None), "net"),
-                         (dataclasses.replace(cfg, lstm_size=16), "lstm_size")):
+                         (dataclasses.replace(cfg, lstm_size=16), "lstm_size"),
+                         (dataclasses.replace(cfg, env=dataclasses.replace(STUB, max_range=5.0)),
+                          "env.max_range")):
         with pytest.raises(checkpoint.CheckpointError, match=f"written with {field}="):
-            training.train(other, run, resume=True, progress=False)
+            train(other, run, resume=True)
     with pytest.raises(checkpoint.CheckpointError, match="run directory not found"):
         uavjax.load_policy(tmp_path / "nothing")
     with pytest.raises(checkpoint.CheckpointError, match="no checkpoint"):
-        training.train(cfg, tmp_path / "empty", resume=True, progress=False)
+        train(cfg, tmp_path / "empty", resume=True)
+    (tmp_path / "file").write_text("")
+    with pytest.raises(checkpoint.CheckpointError, match="run directory .* is unusable"):
+        train(cfg, tmp_path / "file" / "run")
 
     corrupt = tmp_path / "corrupt"
     shutil.copytree(run, corrupt)
@@ -161,14 +178,15 @@ def test_mismatched_missing_or_corrupt_checkpoints_are_refused(tmp_path):
 def test_non_finite_training_stops_with_a_clear_error(tmp_path):
     cfg = dataclasses.replace(TINY, critic_lr=1e30, actor_lr=1e30, total_steps=2 * 16 * 8)
     with pytest.raises(training.NonFiniteError, match="non-finite loss or parameters"):
-        training.train(cfg, tmp_path, progress=False)
+        train(cfg, tmp_path)
     assert checkpoint.latest_step(tmp_path) is None  # nothing non-finite was saved
 
 
-def test_reward_plot_has_one_line_per_run(tmp_path):
+def test_reward_and_success_plots_draw_one_line_per_run(tmp_path):
     np.testing.assert_allclose(moving_average([1, 2, 3, 4], 2), [1, 1.5, 2.5, 3.5])
     runs = []
-    for k, rets in enumerate(([0, 100, -10], [100, 100])):
+    returns = ([0, 100, -10], [100, 100])
+    for k, rets in enumerate(returns):
         run = tmp_path / f"run{k}"
         run.mkdir()
         with open(run / "episodes.csv", "w") as f:
@@ -176,7 +194,14 @@ def test_reward_plot_has_one_line_per_run(tmp_path):
             f.writelines(f"{100 * (i + 1)},{r},{int(r > 0)},{int(r < 0)},10\n"
                          for i, r in enumerate(rets))
         with open(run / "progress.csv", "w") as f:
-            f.write("step,wall_s,eval_success\n0,1.0,0.0\n300,20.0,0.5\n")
+            f.write(f"step,wall_s,eval_success\n0,1.0,0.0\n300,120.0,0.{k + 5}\n")
         runs.append(run)
-    assert plot_rewards(runs, tmp_path / "reward.png").stat().st_size > 1000
-    assert plot_success(runs, tmp_path / "success.png").stat().st_size > 1000
+    lines = reward_figure(runs, window=2).axes[0].get_lines()
+    assert [line.get_label() for line in lines] == ["run0", "run1"]
+    np.testing.assert_allclose(lines[0].get_xdata(), [100, 200, 300])
+    np.testing.assert_allclose(lines[0].get_ydata(), [0, 50, 45])
+    np.testing.assert_allclose(lines[1].get_ydata(), [100, 100])
+    lines = success_figure(runs).axes[0].get_lines()
+    assert len(lines) == 2
+    np.testing.assert_allclose(lines[1].get_xdata(), [1 / 60, 2.0])  # wall-clock minutes
+    np.testing.assert_allclose(lines[1].get_ydata(), [0.0, 0.6])

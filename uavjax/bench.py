@@ -16,6 +16,7 @@ import time
 from typing import Callable
 
 from uavjax import cli
+from uavjax.agents.config import APPROACHES
 
 
 def _timed(fn: Callable, *args, repeats: int) -> float:
@@ -136,8 +137,8 @@ def main(argv: list[str] | None = None) -> int:
     env_p.add_argument("--scenario", type=int, choices=(1, 2), default=2)
     env_p.add_argument("--repeats", type=cli.positive_int, default=3)
     learner_p = sub.add_parser("learner", help="training throughput of each approach")
-    learner_p.add_argument("--approach", nargs="+", default=sorted(cli.APPROACHES),
-                           choices=sorted(cli.APPROACHES))
+    learner_p.add_argument("--approach", nargs="+", default=sorted(APPROACHES),
+                           choices=sorted(APPROACHES))
     learner_p.add_argument("--num-envs", type=cli.positive_int, default=64)
     learner_p.add_argument("--updates-per-step", type=cli.positive_int, default=4)
     learner_p.add_argument("--chunks", type=cli.positive_int, default=4,
@@ -172,7 +173,7 @@ def _print_learner(args) -> int:
             "env_only_transitions_per_s", "update_only_per_s"]
     print(" | ".join(f"{c:>26}" for c in cols))
     for name in args.approach:
-        algo, net = cli.APPROACHES[name]
+        algo, net = APPROACHES[name]["algo"], APPROACHES[name]["net"]
         row = bench_learner(algo, net, args.num_envs, args.updates_per_step, args.chunks)
         row["approach"] = f"{name} ({algo}-{net})"
         print(" | ".join(f"{row[c]:>26}" if c == "approach" else f"{row[c]:>26,.0f}"

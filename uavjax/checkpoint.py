@@ -1,18 +1,27 @@
-"""Atomic orbax checkpoints of a run: the whole TrainingState, the actor alone, the config.
+"""Atomic orbax checkpoints of a run: the TrainingState keyed by tree path, the actor, the
+config.
 
 Layout of a run directory:
     config.json          the TrainConfig (human-readable copy)
-    checkpoints/<step>/  orbax: `state` (every leaf of the TrainingState), `policy` (actor
-                         params, all `load_policy` reads) and `config` (JSON)
+    checkpoints/<step>/  orbax items: `state` (every leaf of the TrainingState but the
+                         replay buffer, keyed by its path, e.g. "params.actor.params.Dense_0
+                         .kernel"), `buffer` (the replay buffer, likewise), `policy` (the
+                         actor params, all `load_policy` reads) and `config` (JSON)
     progress.csv, episodes.csv, tb/   logs (uavjax.runlog)
 
 orbax writes each step to a temporary folder and renames it when complete, so a run killed
-while saving keeps its previous checkpoint.
+while saving keeps its previous checkpoint. Two steps are kept; only the latest keeps its
+replay buffer (the bulk of a checkpoint: 250 MB at the defaults): once a new step is
+complete, the older one's `buffer` item is deleted, so it still holds the params, optimiser
+and env states and the policy. Leaves are keyed by path, not position: a checkpoint written
+before a field was added to the state restores, the new field taking its initial value (and
+`restore_state` says which).
 """
 
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -21,14 +30,22 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 from uavjax.agents.config import TrainConfig
+from uavjax.configtree import diff
 
-# Fields that fix the shapes of the TrainingState: a checkpoint must agree on all of them.
+# Fields that fix the shapes of the TrainingState: a checkpoint must agree on all of them
+# ("env": the whole environment config; a run resumes in the world it was trained in).
 SHAPE_FIELDS = ("algo", "net", "seq_len", "burn_in", "lstm_size", "mlp_hidden", "num_envs",
-                "buffer_size", "batch_size", "scenario", "task", "env_overrides")
+                "buffer_size", "batch_size", "env")
+# The item of the state's subtree `buffer`, which only the latest checkpoint keeps.
+BUFFER = "buffer"
 
 
 class CheckpointError(ValueError):
     """A missing, corrupt or mismatched checkpoint (the message is one line)."""
+
+
+class CheckpointWriteError(RuntimeError):
+    """A checkpoint could not be written (a full disk, say); the previous one is intact."""
 
 
 def _manager(run_dir: Path, create: bool) -> ocp.CheckpointManager:
@@ -44,18 +61,62 @@ def latest_step(run_dir: str | Path) -> int | None:
         return mngr.latest_step()
 
 
+def path_key(path: tuple) -> str:
+    """A tree path as a dotted name: ".params.actor['params']" -> "params.actor.params"."""
+    parts = []
+    for entry in path:
+        for attr in ("name", "key", "idx"):
+            if hasattr(entry, attr):
+                parts.append(str(getattr(entry, attr)))
+                break
+        else:
+            parts.append(str(entry))
+    return ".".join(parts)
+
+
+def keyed(tree: Any) -> dict[str, Any]:
+    """{path key: leaf} of a pytree (zero-size leaves, which orbax refuses, left out)."""
+    return {path_key(p): leaf for p, leaf in jax.tree_util.tree_flatten_with_path(tree)[0]
+            if np.size(leaf)}
+
+
+def _split(state: Any) -> tuple[dict, dict]:
+    """(the state's leaves but the buffer, the buffer's leaves), keyed by path."""
+    leaves = keyed(state)
+    buffer = {k: v for k, v in leaves.items() if k.split(".")[0] == BUFFER}
+    return {k: v for k, v in leaves.items() if k not in buffer}, buffer
+
+
 def save(run_dir: str | Path, step: int, state: Any, actor_params: Any,
          config: TrainConfig) -> None:
-    """Write checkpoint `step` (blocking until it is complete on disk)."""
+    """Write checkpoint `step` (blocking until complete on disk), then drop the replay
+    buffer of the older one. A failed write is a one-line CheckpointWriteError."""
     run_dir = Path(run_dir)
-    # orbax refuses zero-size arrays (mjx.Data has some); restore takes them from the template.
-    leaves = {str(i): leaf for i, leaf in enumerate(jax.tree.leaves(state)) if np.size(leaf)}
-    with _manager(run_dir, create=True) as mngr:
-        mngr.save(step, args=ocp.args.Composite(
-            state=ocp.args.StandardSave(leaves),
-            policy=ocp.args.StandardSave(actor_params),
-            config=ocp.args.JsonSave(config.to_json())))
-        mngr.wait_until_finished()
+    rest, buffer = _split(state)
+    try:
+        with _manager(run_dir, create=True) as mngr:
+            items = dict(state=ocp.args.StandardSave(rest),
+                         policy=ocp.args.StandardSave(actor_params),
+                         config=ocp.args.JsonSave(config.to_json()))
+            if buffer:
+                items[BUFFER] = ocp.args.StandardSave(buffer)
+            mngr.save(step, args=ocp.args.Composite(**items))
+            mngr.wait_until_finished()
+            older = [s for s in mngr.all_steps() if s != step]
+    except Exception as err:
+        last = _complete_step(run_dir)
+        raise CheckpointWriteError(
+            f"writing checkpoint {step} in {run_dir} failed ({_cause(err)}); the last "
+            f"complete checkpoint is step {last}") from None
+    for s in older:
+        shutil.rmtree(run_dir / "checkpoints" / str(s) / BUFFER, ignore_errors=True)
+
+
+def _complete_step(run_dir: Path) -> int | None:
+    try:
+        return latest_step(run_dir)
+    except Exception:  # noqa: BLE001 (only for the error message)
+        return None
 
 
 def _restore(run_dir: Path, item: str, args: Any, problem: str) -> tuple[int, Any]:
@@ -69,7 +130,7 @@ def _restore(run_dir: Path, item: str, args: Any, problem: str) -> tuple[int, An
             return step, mngr.restore(step, args=ocp.args.Composite(**{item: args}))[item]
     except Exception as err:
         raise CheckpointError(f"checkpoint {step} in {run_dir} {problem} "
-                              f"({type(err).__name__}: {_first_line(err)})") from None
+                              f"({_cause(err)})") from None
 
 
 def read_config(run_dir: str | Path) -> TrainConfig:
@@ -80,34 +141,56 @@ def read_config(run_dir: str | Path) -> TrainConfig:
         return TrainConfig.from_json(data)
     except Exception as err:  # a config JSON that is not a TrainConfig
         raise CheckpointError(f"checkpoint {step} in {run_dir} is unreadable "
-                              f"({type(err).__name__}: {_first_line(err)})") from None
+                              f"({_cause(err)})") from None
 
 
 def check_compatible(saved: TrainConfig, wanted: TrainConfig, run_dir: str | Path) -> None:
-    """Refuse a checkpoint written by another algorithm, network or shape."""
-    # Through JSON both, so that a tuple and the list it was saved as compare equal.
-    saved_json, wanted_json = (json.loads(json.dumps(c.to_json())) for c in (saved, wanted))
-    for name in SHAPE_FIELDS:
-        if saved_json[name] != wanted_json[name]:
+    """Refuse a checkpoint written by another algorithm, network, shape or world."""
+    for name, old, new in diff(saved, wanted):
+        if name.split(".")[0] in SHAPE_FIELDS:
             raise CheckpointError(
-                f"checkpoint in {run_dir} was written with {name}={saved_json[name]!r}, "
-                f"not {wanted_json[name]!r} (algo {saved.algo}, net {saved.net})")
+                f"checkpoint in {run_dir} was written with {name}={old!r}, not {new!r} "
+                f"(algo {saved.algo}, net {saved.net})")
 
 
-def restore_state(run_dir: str | Path, template: Any) -> tuple[int, Any]:
-    """The latest TrainingState, shaped like `template`; returns (step, state)."""
+def restore_state(run_dir: str | Path, template: Any,
+                  report=print) -> tuple[int, Any]:
+    """The latest TrainingState, shaped like `template`; returns (step, state).
+
+    Leaves are matched by path. A leaf the checkpoint lacks (a field added since it was
+    written) keeps the template's value, and `report` gets one line naming it; a leaf of
+    another shape or a checkpoint without its replay buffer is a CheckpointError.
+    """
     run_dir = Path(run_dir)
-    leaves, treedef = jax.tree.flatten(template)
-    abstract = {str(i): jax.ShapeDtypeStruct(np.shape(x), x.dtype)
-                for i, x in enumerate(leaves) if np.size(x)}
-    step, saved = _restore(run_dir, "state", ocp.args.StandardRestore(abstract),
-                           "does not match this run or is corrupt")
-    restored = [saved[str(i)] if np.size(x) else x for i, x in enumerate(leaves)]
-    for a, b in zip(restored, leaves):
-        if np.shape(a) != np.shape(b):
-            raise CheckpointError(f"checkpoint {step} in {run_dir} has a state entry of shape "
-                                  f"{np.shape(a)} where this run has {np.shape(b)}")
-    return step, jax.tree.unflatten(treedef, restored)
+    want_rest, want_buffer = _split(template)
+    step, rest = _restore(run_dir, "state", ocp.args.StandardRestore(),
+                          "does not match this run or is corrupt")
+    if not set(rest) & set(want_rest):
+        raise CheckpointError(f"checkpoint {step} in {run_dir} keys its state by position (an "
+                              "older uavjax) or is not a TrainingState: it cannot be resumed "
+                              "(load_policy and eval.py still read its policy)")
+    if want_buffer:
+        _, buffer = _restore(run_dir, BUFFER, ocp.args.StandardRestore(),
+                             "holds no replay buffer or it is corrupt")
+        rest = rest | buffer
+    want = want_rest | want_buffer
+    missing = sorted(set(want) - set(rest))
+    for key in want.keys() & rest.keys():
+        if np.shape(rest[key]) != np.shape(want[key]):
+            raise CheckpointError(f"checkpoint {step} in {run_dir} has {key} of shape "
+                                  f"{np.shape(rest[key])} where this run has "
+                                  f"{np.shape(want[key])}")
+    if missing:
+        report(f"checkpoint {step} in {run_dir} predates {_fields(missing)}: "
+               f"{'it starts' if len(missing) == 1 else 'they start'} from the initial value")
+
+    def pick(path, leaf):
+        key = path_key(path)
+        if key in rest and np.size(leaf):
+            return np.asarray(rest[key], dtype=np.asarray(leaf).dtype)
+        return leaf
+
+    return step, jax.tree_util.tree_map_with_path(pick, template)
 
 
 def restore_policy(run_dir: str | Path, template: Any) -> Any:
@@ -128,6 +211,26 @@ def write_config_json(run_dir: str | Path, config: TrainConfig) -> None:
     tmp.replace(path)
 
 
-def _first_line(err: Exception) -> str:
+def size_bytes(run_dir: str | Path) -> dict[int, int]:
+    """{step: bytes on disk} of the run's checkpoints."""
+    root = Path(run_dir) / "checkpoints"
+    return {int(p.name): sum(f.stat().st_size for f in p.rglob("*") if f.is_file())
+            for p in root.iterdir() if p.name.isdigit()} if root.is_dir() else {}
+
+
+def _fields(keys: list[str]) -> str:
+    """The state fields behind missing leaf keys, e.g. "ep_return" or "params.log_alpha"."""
+    heads = sorted({k.rsplit(".", 1)[0] if k.count(".") > 1 else k for k in keys})
+    return ", ".join(heads[:4]) + (", ..." if len(heads) > 4 else "")
+
+
+def _cause(err: BaseException) -> str:
+    """`Type: first line` of an error, following orbax's wrapping to the OS error."""
+    seen = err
+    while seen.__cause__ is not None or seen.__context__ is not None:
+        if isinstance(seen, OSError):
+            break
+        seen = seen.__cause__ or seen.__context__
+    err = seen if isinstance(seen, OSError) else err
     text = str(err).strip().splitlines()
-    return text[0][:200] if text else ""
+    return f"{type(err).__name__}: {text[0][:200] if text else ''}"

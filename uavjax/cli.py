@@ -1,29 +1,24 @@
-"""Shared command-line plumbing: one-line errors with exit code 2."""
+"""Command-line plumbing of the scripts: options generated from the config tree, one-line
+errors with exit code 2, and usable output paths. The library never imports this module."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
+import os
 import sys
-from typing import NoReturn
+import typing
+from pathlib import Path
+from typing import Any, NoReturn
 
-from uavjax.agents.config import ALGOS, NETS  # noqa: F401  (re-exported for the scripts)
-
-# Paper approach names -> (algorithm, network) (SPEC section 5).
-APPROACHES = {
-    "3DDC-D": ("td3", "lstm"),
-    "3DDC-S": ("sac", "lstm"),
-    "3DNDRL-D": ("ddpg", "mlp"),
-    "3DNDRL-S": ("sac", "mlp"),
-}
+from uavjax.configtree import base_type, field_types
 
 
 def enable_compilation_cache() -> None:
     """Persistent JAX compilation cache in $UAVJAX_JAX_CACHE, when set: a second run of a
     command skips most of its compile time. Off by default: jaxlib 0.9.2 logs a screen of
     harmless "Loading XLA:CPU AOT result" lines whenever it reads that cache."""
-    import os
-
     path = os.environ.get("UAVJAX_JAX_CACHE")
     if path:
         import jax
@@ -58,7 +53,7 @@ def _int_at_least(low: int, what: str):
 
 
 positive_int = _int_at_least(1, "a positive integer")
-non_negative_int = _int_at_least(0, "a non-negative integer")
+integer = _int_at_least(-sys.maxsize, "an integer")
 
 
 def finite_float(text: str) -> float:
@@ -71,26 +66,124 @@ def finite_float(text: str) -> float:
     return value
 
 
-def add_env_arguments(parser: argparse.ArgumentParser, defaults: bool = True,
-                      show_defaults: bool = True) -> None:
-    """--scenario, --task, --no-wind, --seed; `defaults=False` leaves unset options None."""
-    pick = lambda value: value if defaults else None  # noqa: E731
-    say = lambda value: f" (default {value})" if show_defaults else ""  # noqa: E731
-    parser.add_argument("--scenario", type=int, default=pick(2), choices=(1, 2),
-                        help="1: empty arena; 2: four risers" + say(2))
-    parser.add_argument("--task", default=pick("nav"), choices=("nav", "waypoint"),
-                        help="nav: one target; waypoint: the scenario's list" + say("nav"))
-    parser.add_argument("--no-wind", action="store_true", help="turn the OU wind off")
-    parser.add_argument("--seed", type=int, default=pick(0), help="seed" + say(0))
+# Options generated from the config tree ------------------------------------------------
+def flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
 
 
-def make_env(prog: str, args: argparse.Namespace, **overrides):
-    """The env named by `add_env_arguments`' options (`overrides` win, scenario and task
-    included); a bad value exits with one line."""
+def add_config_arguments(parser: argparse.ArgumentParser, cls: type,
+                         only: tuple[str, ...] | None = None, title: str | None = None,
+                         defaults: dict[str, Any] | None = None) -> list[str]:
+    """One `--field-name` option per field of the config dataclass `cls`, with the field's
+    help, type and choices; a nested config's fields become options of their own group
+    (flat names: `--scenario`, not `--env.scenario`). Unset options parse to None. Returns
+    the dotted names added ("algo", "env.scenario", ...); `defaults` overrides the default
+    shown in the help."""
+    group = parser.add_argument_group(title or f"{cls.__name__} options")
+    hints = field_types(cls)
+    added = []
+    for f in dataclasses.fields(cls):
+        if only is not None and f.name not in only:
+            continue
+        hint, _ = base_type(hints[f.name])
+        if dataclasses.is_dataclass(hint):
+            nested = add_config_arguments(parser, hint, title=f"{hint.__name__} options "
+                                          f"({f.name})")
+            added += [f"{f.name}.{n}" for n in nested]
+            continue
+        default = (defaults or {}).get(f.name, f.default)
+        help_text = f.metadata.get("help", "").replace("%", "%%")
+        kw: dict[str, Any] = {"default": None, "dest": f.name}
+        choices = f.metadata.get("choices")
+        if hint is bool:  # --name / --no-name
+            group.add_argument(flag("no_" + f.name), action="store_const", const=False,
+                               dest=f.name, help=f"{help_text} off")
+            kw.update(action="store_const", const=True)
+        elif typing.get_origin(hint) is tuple:
+            kw.update(type=finite_float, nargs=len(typing.get_args(hint)), metavar="X")
+        elif choices is not None:
+            kw.update(choices=choices, type=type(choices[0]))
+        else:
+            kw["type"] = {int: integer, float: finite_float}.get(hint, str)
+        if default is not None:
+            help_text += f" (default {_shown(default)})"
+        group.add_argument(flag(f.name), help=help_text, **kw)
+        added.append(f.name)
+    return added
+
+
+def _shown(value: Any) -> str:
+    if isinstance(value, tuple):
+        return " ".join(map(str, value))
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10_000:
+        return f"{value:,}"
+    return str(value)
+
+
+def given_options(args: argparse.Namespace, names: list[str]) -> dict[str, Any]:
+    """{dotted name: value} of the generated options set on the command line."""
+    out = {}
+    for name in names:
+        value = getattr(args, name.split(".")[-1], None)
+        if value is not None:
+            out[name] = tuple(value) if isinstance(value, list) else value
+    return out
+
+
+def build_config(cls: type, given: dict[str, Any], base: Any = None) -> Any:
+    """`cls` (or `base` with replacements) from dotted-name values; one nested level."""
+    top = {k: v for k, v in given.items() if "." not in k}
+    nested: dict[str, dict] = {}
+    for key, value in given.items():
+        if "." in key:
+            outer, inner = key.split(".", 1)
+            nested.setdefault(outer, {})[inner] = value
+    if base is None:
+        hints = field_types(cls)
+        for outer, fields in nested.items():
+            top[outer] = base_type(hints[outer])[0](**fields)
+        return cls(**top)
+    for outer, fields in nested.items():
+        top[outer] = dataclasses.replace(getattr(base, outer), **fields)
+    return dataclasses.replace(base, **top)
+
+
+# Paths ---------------------------------------------------------------------------------
+def check_writable_dir(prog: str, path: Path, what: str) -> None:
+    """Exit with one line unless `path` is (or can be made) a writable folder. Creates
+    nothing: it checks the deepest existing ancestor."""
+    path = Path(path)
+    probe = path
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        fail(prog, f"{what} {path} is unusable: {probe} is a file, not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        fail(prog, f"{what} {path} is unusable: {probe} is not writable")
+
+
+def check_new_output(prog: str, path: Path, what: str, overwrite: bool,
+                     names: list[str] | None = None) -> None:
+    """Exit with one line where writing `path` (or the `names` inside it) would replace
+    existing results, unless `overwrite`."""
+    check_writable_dir(prog, path, what)
+    if overwrite or not path.is_dir():
+        return
+    taken = ([n for n in names if (path / n).exists()] if names is not None
+             else sorted(p.name for p in path.iterdir()))
+    if taken:
+        fail(prog, f"{what} {path} already holds results ({', '.join(taken[:3])}"
+                   f"{', ...' if len(taken) > 3 else ''}); pass --overwrite to replace them "
+                   f"or choose another --out")
+
+
+def make_env(prog: str, fields: dict[str, Any]):
+    """The UAVNavEnv of these EnvConfig fields; a bad value exits with one line."""
     import uavjax.envs as envs  # imported late: --help and bad input stay instant
 
-    kw = dict(scenario=args.scenario, task=args.task, wind=not args.no_wind) | overrides
     try:
-        return envs.make(**kw)
-    except ValueError as err:
+        return envs.UAVNavEnv(envs.EnvConfig(**fields))
+    except (ValueError, TypeError) as err:
         fail(prog, str(err))

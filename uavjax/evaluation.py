@@ -18,12 +18,14 @@ from flax import struct
 
 from uavjax.envs.navigation import UAVNavEnv
 
-# policy(params, state (batched env State), carry) -> (action (n, 3), carry);
+# rollout_policy(params, state (batched env State), carry) -> (action (n, 3), carry);
 # init_carry((n,)) -> carry. A learned policy reads `state.obs` (`on_obs`); BUG2 reads more.
-Policy = Callable[[Any, Any, Any], tuple[jnp.ndarray, Any]]
+# (Not to be confused with uavjax.policy.Policy, a loaded checkpoint's actor.)
+RolloutPolicy = Callable[[Any, Any, Any], tuple[jnp.ndarray, Any]]
 
 
-def on_obs(policy: Callable[[Any, jnp.ndarray, Any], tuple[jnp.ndarray, Any]]) -> Policy:
+def on_obs(policy: Callable[[Any, jnp.ndarray, Any], tuple[jnp.ndarray, Any]]
+           ) -> RolloutPolicy:
     """A policy of the observation, `policy(params, obs, carry)`, as a rollout policy."""
     return lambda params, state, carry: policy(params, state.obs, carry)
 
@@ -68,7 +70,8 @@ def summarise(stats: EpisodeStats, ctrl_dt: float, num_targets: int) -> dict[str
     }
 
 
-def make_rollout(env: UAVNavEnv, policy: Policy, init_carry: Callable[[tuple[int, ...]], Any],
+def make_rollout(env: UAVNavEnv, policy: RolloutPolicy,
+                 init_carry: Callable[[tuple[int, ...]], Any],
                  num_episodes: int, max_steps: int | None = None, record: bool = False):
     """A jittable `rollout(params, key) -> EpisodeStats` over `num_episodes` episodes."""
     limit = env.episode_length if max_steps is None else max_steps

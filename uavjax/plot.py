@@ -17,9 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from uavjax import cli
-from uavjax.runlog import read_episodes
-from uavjax.training import WINDOW
+from uavjax.runlog import WINDOW, read_episodes
 
 
 def moving_average(values: np.ndarray, window: int) -> np.ndarray:
@@ -36,42 +34,58 @@ def moving_average(values: np.ndarray, window: int) -> np.ndarray:
 def label(run_dir: Path) -> str:
     try:
         cfg = json.loads((run_dir / "config.json").read_text())
-        return f"{cfg['algo']}-{cfg['net']} s{cfg['scenario']} {cfg['task']} ({run_dir.name})"
+        env = cfg.get("env", cfg)  # flat in runs written before the config tree
+        return f"{cfg['algo']}-{cfg['net']} s{env['scenario']} {env['task']} ({run_dir.name})"
     except (OSError, ValueError, KeyError):
         return run_dir.name
 
 
-def _figure():
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    return plt, *plt.subplots(figsize=(7, 4))
+    return plt
 
 
-def _save(plt, fig, ax, out: Path) -> Path:
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
+def save(fig, out: Path, dpi: int = 120) -> Path:
+    """Write a figure to `out` (creating its folder) and close it."""
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
+    fig.savefig(out, dpi=dpi)
+    _pyplot().close(fig)
     return out
 
 
-def plot_rewards(run_dirs: list[Path], out: Path, window: int = WINDOW) -> Path:
-    plt, fig, ax = _figure()
+def _curves(ax):
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.figure.tight_layout()
+    return ax.figure
+
+
+def reward_figure(run_dirs: list[Path], window: int = WINDOW):
+    """The paper's training figure: one moving-average line per run."""
+    fig, ax = _pyplot().subplots(figsize=(7, 4))
     for run_dir in run_dirs:
         ep = read_episodes(run_dir)
         ax.plot(ep["step"], moving_average(ep["return"], window), label=label(run_dir))
     ax.set_xlabel("transitions (env steps over all envs)")
     ax.set_ylabel(f"episode reward, moving average of {window}")
-    return _save(plt, fig, ax, out)
+    return _curves(ax)
+
+
+def plot_rewards(run_dirs: list[Path], out: Path, window: int = WINDOW) -> Path:
+    return save(reward_figure(run_dirs, window), out)
 
 
 def plot_success(run_dirs: list[Path], out: Path) -> Path:
-    plt, fig, ax = _figure()
+    return save(success_figure(run_dirs), out)
+
+
+def success_figure(run_dirs: list[Path]):
+    """Evaluation success against wall-clock minutes, one line per run."""
+    fig, ax = _pyplot().subplots(figsize=(7, 4))
     for run_dir in run_dirs:
         with (run_dir / "progress.csv").open() as f:
             rows = list(csv.DictReader(f))
@@ -81,22 +95,22 @@ def plot_success(run_dirs: list[Path], out: Path) -> Path:
     ax.set_xlabel("wall-clock minutes")
     ax.set_ylabel("evaluation success rate")
     ax.set_ylim(-0.02, 1.02)
-    return _save(plt, fig, ax, out)
+    return _curves(ax)
 
 
-ARENA = 4.9  # interior half width (SPEC section 1)
+ARENA = 4.9  # interior half width of the arena (mjcf/arena.xml)
 OUTCOME_COLOURS = (("success", "tab:green"), ("collision", "tab:red"), ("timeout", "tab:orange"))
 
 
 def plot_trajectories(panels: list[tuple[str, object]], env_config, out: Path) -> Path:
+    return save(trajectory_figure(panels, env_config), out, dpi=90)
+
+
+def trajectory_figure(panels: list[tuple[str, object]], env_config):
     """The paper's trajectory figures: per panel (title, EpisodeStats with paths) the trials
     in 3-D (top row) and seen from above (bottom row), coloured by outcome, with the arena,
     the risers (scenario 2), the start and the targets."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     from uavjax.envs.config import RISER_CENTRES, RISER_RADIUS, WAYPOINTS
 
     cols = len(panels)
@@ -149,13 +163,12 @@ def plot_trajectories(panels: list[tuple[str, object]], env_config, out: Path) -
     fig.legend(handles=handles, loc="lower center", ncol=len(handles) if cols > 1 else 3,
                fontsize=8)
     fig.tight_layout(rect=(0, 0.04 if cols > 1 else 0.07, 1, 1))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
-    return out
+    return fig
 
 
 def main(argv: list[str] | None = None) -> int:
+    from uavjax import cli
+
     parser = cli.Parser(prog="python -m uavjax.plot", description=__doc__.splitlines()[0])
     parser.add_argument("run_dirs", nargs="+", type=Path)
     parser.add_argument("--out", type=Path, default=None,

@@ -12,14 +12,15 @@ import jax.numpy as jnp
 from uavjax import checkpoint
 from uavjax.agents.config import TrainConfig
 from uavjax.agents.learner import make_agent
-from uavjax.envs.config import make_config
+from uavjax.envs import observation
 
 
 @dataclasses.dataclass(frozen=True)
 class Policy:
     """`policy(obs, carry) -> (action, carry)`, deterministic and jitted.
 
-    `obs` is the env's observation (26,) or a batch (n, 26); `action` is in [-1, 1]^3, ready
+    `obs` is the env's observation (26,) or a batch (n, 26) (uavjax.envs.observation);
+    `action` is in [-1, 1]^3, ready
     for `env.step`. Start every episode from `policy.initial_carry()` (or
     `initial_carry((n,))` for a batch); an MLP policy's carry is the empty tuple.
     """
@@ -45,9 +46,7 @@ def load_policy(run_dir: str | Path) -> Policy:
     if not run_dir.is_dir():
         raise checkpoint.CheckpointError(f"run directory not found: {run_dir}")
     config = checkpoint.read_config(run_dir)
-    env_config = make_config(**config.env_kwargs())
-    obs_size = env_config.num_beams + 6
-    agent = make_agent(config, env_config, obs_size)
+    agent = make_agent(config)
     template, _ = jax.eval_shape(agent.init, jax.random.PRNGKey(0))
     params = checkpoint.restore_policy(run_dir, template.actor)
 
@@ -56,4 +55,4 @@ def load_policy(run_dir: str | Path) -> Policy:
         return agent.act(params, obs, carry, jax.random.PRNGKey(0), explore=False)
 
     return Policy(config=config, params=params, apply=apply,
-                  initial_carry=agent.initial_carry, obs_size=obs_size)
+                  initial_carry=agent.initial_carry, obs_size=observation.size(config.env))

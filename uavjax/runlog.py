@@ -14,6 +14,8 @@ from pathlib import Path
 from tensorboardX import SummaryWriter
 
 EPISODE_FIELDS = ("step", "return", "success", "collision", "length")
+# Training episodes in the moving averages of the progress bar and the reward plot (paper).
+WINDOW = 300
 
 
 class RunLog:

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import functools
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -29,10 +31,8 @@ from uavjax.agents.config import TrainConfig
 from uavjax.agents.learner import Agent, AgentOptState, AgentParams, make_agent
 from uavjax.agents.networks import Carry, reset_carry
 from uavjax.agents.replay import Transition, make_buffer
-from uavjax.runlog import RunLog, last_progress_row, read_episodes
+from uavjax.runlog import WINDOW, RunLog, last_progress_row, read_episodes
 
-# Training episodes in the moving averages of the progress bar and the reward plot (paper).
-WINDOW = 300
 # Learner metrics, averaged over a chunk's updates.
 LOSSES = ("critic_loss", "actor_loss", "q", "alpha")
 # progress.csv columns after the evaluation's: the chunk's throughput and learner metrics.
@@ -65,6 +65,7 @@ class Trainer:
 
     config: TrainConfig
     env: envs.UAVNavEnv
+    """The unwrapped env (a UAVNavEnv, or any env with its interface, as the tests' stub)."""
     agent: Agent
 
     def __post_init__(self):
@@ -73,22 +74,28 @@ class Trainer:
         self.buffer = make_buffer(cfg.num_envs, cfg.buffer_size, cfg.batch_size // cfg.seq_len,
                                   cfg.sample_length)
         self.chunk = jax.jit(self._chunk, donate_argnums=0)
+        self._init_jit = jax.jit(self._init)
         self.evaluate = jax.jit(evaluation.make_rollout(
             self.env, evaluation.on_obs(self.policy), self.agent.initial_carry, cfg.eval_episodes))
-        # A fixed episode set, the same at every evaluation (and for every algorithm).
-        self.eval_key = jax.random.fold_in(jax.random.PRNGKey(cfg.seed), 0x5EED)
 
     def policy(self, actor_params, obs, carry):
         """Deterministic action (the evaluation policy)."""
         return self.agent.act(actor_params, obs, carry, jax.random.PRNGKey(0), explore=False)
 
-    def init(self) -> TrainingState:
-        """The state before the first step (jitted: eager MJX is slow)."""
-        return jax.jit(self._init)()
+    def init(self, seed: int | None = None) -> TrainingState:
+        """The state before the first step of seed `seed` (default the config's); jitted
+        (eager MJX is slow), the seed a traced argument."""
+        return self._init_jit(jax.random.PRNGKey(self.config.seed if seed is None else seed))
 
-    def _init(self) -> TrainingState:
+    def eval_key(self, seed: int | None = None) -> jax.Array:
+        """The fixed evaluation episode set of a seed, the same at every evaluation (and for
+        every algorithm)."""
+        return jax.random.fold_in(jax.random.PRNGKey(self.config.seed if seed is None
+                                                     else seed), 0x5EED)
+
+    def _init(self, key: jax.Array) -> TrainingState:
         cfg = self.config
-        k_agent, k_env, rng = jax.random.split(jax.random.PRNGKey(cfg.seed), 3)
+        k_agent, k_env, rng = jax.random.split(key, 3)
         params, opt = self.agent.init(k_agent)
         env_state = self.train_env.reset(jax.random.split(k_env, cfg.num_envs))
         carry = self.agent.initial_carry((cfg.num_envs,))
@@ -161,11 +168,18 @@ class Trainer:
         return params, opt, updates, metrics
 
 
-def make_trainer(config: TrainConfig) -> Trainer:
-    """Trainer of a resolved config; a bad env option is a one-line ValueError."""
-    env = envs.make(**config.env_kwargs())
-    return Trainer(config=config, env=env,
-                   agent=make_agent(config, env.config, env.observation_size))
+def make_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None) -> Trainer:
+    """Trainer of a resolved config, in `env` (default: the UAVNavEnv of `config.env`)."""
+    env = env if env is not None else envs.UAVNavEnv(config.env)
+    return Trainer(config=config, env=env, agent=make_agent(config, env.config))
+
+
+@functools.lru_cache(maxsize=8)
+def _trainer(config: TrainConfig, env: envs.UAVNavEnv | None) -> Trainer:
+    """The trainers of `train`, kept by config less its seed, length and evaluation period
+    (the trainer takes the seed as an argument; the others are the Python loop's): runs of
+    one shape in one process (a resume, other seeds, the tests) compile once."""
+    return make_trainer(config, env)
 
 
 def _episode_rows(out: dict, first_step: int, num_envs: int) -> list[tuple]:
@@ -180,11 +194,13 @@ def _episode_rows(out: dict, first_step: int, num_envs: int) -> list[tuple]:
 
 
 def train(config: TrainConfig, run_dir: str | Path, resume: bool = False,
-          progress: bool = True) -> dict:
+          progress: bool = True, env: envs.UAVNavEnv | None = None) -> dict:
     """Train (or, with `resume`, continue) the run in `run_dir`; returns the last eval row.
 
-    Raises checkpoint.CheckpointError for a missing/mismatched checkpoint and
-    NonFiniteError when losses or parameters stop being finite.
+    Raises checkpoint.CheckpointError for a missing/mismatched checkpoint or an unusable
+    run directory, checkpoint.CheckpointWriteError when a checkpoint cannot be written,
+    and NonFiniteError when losses or parameters stop being finite. `env` replaces the
+    config's UAVNavEnv (the tests train in a stub env).
     """
     cfg = config.resolve()
     run_dir = Path(run_dir)
@@ -194,13 +210,19 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False,
         raise checkpoint.CheckpointError(
             f"{run_dir} already holds a run; continue it with --resume {run_dir} or choose "
             "another --run-dir")
-    trainer = make_trainer(cfg)
-    ts = trainer.init()
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise checkpoint.CheckpointError(f"run directory {run_dir} is unusable "
+                                         f"({err.strerror})") from None
+    trainer = _trainer(dataclasses.replace(cfg, seed=0, total_steps=1, eval_every=1), env)
+    ts = trainer.init(cfg.seed)
+    eval_key = trainer.eval_key(cfg.seed)
     resume_step = None
     if resume:
-        resume_step, ts = checkpoint.restore_state(run_dir, ts)
+        resume_step, ts = checkpoint.restore_state(
+            run_dir, ts, report=lambda line: print(f"note: {line}", file=sys.stderr))
     start_chunk = (resume_step or 0) // cfg.steps_per_chunk
-    run_dir.mkdir(parents=True, exist_ok=True)
     checkpoint.write_config_json(run_dir, cfg)
     log = RunLog(run_dir, resume_step=resume_step)
 
@@ -212,7 +234,7 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False,
     start = time.time() - last_eval.get("wall_s", 0.0)  # wall clock goes on across resumes
 
     def evaluate(step: int, extra: dict) -> dict:
-        stats = trainer.evaluate(ts.params.actor, trainer.eval_key)
+        stats = trainer.evaluate(ts.params.actor, eval_key)
         ev = evaluation.summarise(stats, trainer.env.dt, trainer.env.num_targets)
         row = {"step": step, "wall_s": round(time.time() - start, 1), "episodes": episodes,
                "train_return_ma": _mean([r for r, _ in recent]),

@@ -1,41 +1,46 @@
-"""Every hyper-parameter of training in one validated, JSON-serialisable dataclass.
+"""Every hyper-parameter of training in one validated, JSON-serialisable config tree.
 
-`train.py` exposes each field as `--field-name`; `TrainConfig.help(name)` is its text.
-Counts of steps are transitions (env steps summed over the parallel envs), as in brax.
+`TrainConfig` holds the run's `EnvConfig` in `env`; `train.py` exposes every field of both
+as `--field-name` (uavjax.cli), with the help text declared here. The paper's approaches
+are named presets of this tree (`APPROACHES`, `approach_config`). Counts of steps are
+transitions (env steps summed over the parallel envs), as in brax.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+
+from uavjax.configtree import from_dict, option, to_dict
+from uavjax.envs.config import EnvConfig
 
 ALGOS = ("td3", "sac", "ddpg")
 NETS = ("lstm", "mlp")
 
-
-def _f(default: Any, help: str, **kw) -> Any:  # noqa: A002
-    return dataclasses.field(default=default, metadata={"help": help}, **kw)
+# The paper's approaches as presets of the tree: paper name -> TrainConfig fields.
+APPROACHES = {
+    "3DDC-D": {"algo": "td3", "net": "lstm"},
+    "3DDC-S": {"algo": "sac", "net": "lstm"},
+    "3DNDRL-D": {"algo": "ddpg", "net": "mlp"},
+    "3DNDRL-S": {"algo": "sac", "net": "mlp"},
+}
+_f = option  # short, for the many fields below
 
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
     """Training configuration; `resolve()` fills the defaults that depend on algo and net."""
 
-    algo: str = _f("td3", "td3 (3DDC-D), sac (3DDC-S / 3DNDRL-S) or ddpg (3DNDRL-D)")
-    net: str | None = _f(None, "actor network, lstm or mlp; default lstm (td3, sac), mlp (ddpg)")
+    algo: str = _f("td3", "td3 (3DDC-D), sac (3DDC-S / 3DNDRL-S) or ddpg (3DNDRL-D)",
+                   choices=ALGOS)
+    net: str | None = _f(None, "actor network; default lstm (td3, sac), mlp (ddpg)",
+                         choices=NETS)
     seq_len: int | None = _f(None, "replayed sequence length L (lstm; 1 = the authors' "
                              "memoryless LSTM); default 8 for lstm, 1 for mlp")
     burn_in: int | None = _f(None, "steps before each sequence that only warm the LSTM state; "
                              "default 4 for lstm with L > 1, else 0")
 
-    # Environment (SPEC sections 1-4).
-    scenario: int = _f(2, "1: empty arena; 2: four risers")
-    task: str = _f("nav", "nav (one target) or waypoint")
-    wind: bool = _f(True, "OU wind on (paper) or off")
-    episode_length: int | None = _f(None, "time limit in control steps; default: the task's")
-    env_overrides: dict = dataclasses.field(
-        default_factory=dict, metadata={"help": "other EnvConfig fields (API only)"})
+    env: EnvConfig = _f(EnvConfig(), "the environment trained in")
 
     # Sizes.
     seed: int = _f(0, "seed of everything (same seed, same numbers on CPU)")
@@ -69,10 +74,6 @@ class TrainConfig:
     eval_every: int = _f(100_000, "transitions between evaluations, logs and checkpoints")
     eval_episodes: int = _f(64, "deterministic evaluation episodes (a fixed seeded set)")
 
-    @staticmethod
-    def help(name: str) -> str:
-        return {f.name: f.metadata.get("help", "") for f in dataclasses.fields(TrainConfig)}[name]
-
     def resolve(self) -> "TrainConfig":
         """Fill algo/net-dependent defaults and validate; one-line ValueError on bad values."""
         if self.algo not in ALGOS:
@@ -87,6 +88,8 @@ class TrainConfig:
         burn_in = self.burn_in
         if burn_in is None:
             burn_in = 4 if net == "lstm" and seq_len > 1 else 0
+        if not isinstance(self.env, EnvConfig):
+            raise ValueError(f"env must be an EnvConfig, got {type(self.env).__name__}")
         cfg = dataclasses.replace(self, net=net, seq_len=seq_len, burn_in=burn_in)
         cfg._validate()
         return cfg
@@ -145,21 +148,31 @@ class TrainConfig:
                              f"{self.sample_length + 1} steps per env at {self.num_envs} envs")
 
     def to_json(self) -> dict:
-        return dataclasses.asdict(self)
+        return to_dict(self)
 
     @staticmethod
     def from_json(data: dict) -> "TrainConfig":
-        known = {f.name for f in dataclasses.fields(TrainConfig)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown training option(s) in config: {', '.join(unknown)}")
-        return TrainConfig(**data).resolve()
+        """The config of a run's JSON (also the flat layout of runs before the tree)."""
+        data = dict(data)
+        if "env" not in data:  # runs written before EnvConfig was nested here
+            env = dict(data.pop("env_overrides", {}))
+            for name in ("scenario", "task", "wind", "episode_length"):
+                if name in data:
+                    env[name] = data.pop(name)
+            data["env"] = env
+        return from_dict(TrainConfig, data).resolve()
 
-    def env_kwargs(self) -> dict:
-        """Keyword arguments of `uavjax.envs.make` for this run."""
-        overrides = {k: tuple(v) if isinstance(v, list) else v
-                     for k, v in self.env_overrides.items()}  # JSON turns tuples into lists
-        kw = dict(scenario=self.scenario, task=self.task, wind=self.wind, **overrides)
-        if self.episode_length is not None:
-            kw["episode_length"] = self.episode_length
-        return kw
+
+def approach_config(name: str, **fields) -> TrainConfig:
+    """The preset of a paper approach (`APPROACHES`), with `fields` on top."""
+    if name not in APPROACHES:
+        raise ValueError(f"unknown approach {name!r}: choose one of {', '.join(APPROACHES)}")
+    return TrainConfig(**(APPROACHES[name] | fields))
+
+
+def approach_of(config: TrainConfig) -> str:
+    """The paper name of a resolved config's (algo, net), else "algo-net"."""
+    for name, preset in APPROACHES.items():
+        if preset == {"algo": config.algo, "net": config.net}:
+            return name
+    return f"{config.algo}-{config.net}"

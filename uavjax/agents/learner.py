@@ -1,4 +1,4 @@
-"""TD3, SAC and DDPG updates over replayed sequences (SPEC section 5).
+"""TD3, SAC and DDPG updates over replayed sequences (docs/design.md, "Learners").
 
 - td3: twin critics, clipped double-Q target, target policy smoothing, actor and target
   updates every `policy_delay` critic updates, deterministic tanh actor.
@@ -23,8 +23,9 @@ from brax.training.distribution import NormalTanhDistribution
 from flax import struct
 
 from uavjax.agents.config import TrainConfig
-from uavjax.agents.networks import Actor, Carry, Critic, obs_scale
+from uavjax.agents.networks import Actor, Carry, Critic
 from uavjax.agents.replay import Transition, unroll
+from uavjax.envs import observation
 from uavjax.envs.config import EnvConfig
 
 Params = Any
@@ -202,13 +203,16 @@ class Agent:
         return -jnp.mean(q), jnp.zeros(())
 
 
-def make_agent(config: TrainConfig, env_config: EnvConfig, obs_size: int) -> Agent:
-    """The agent of a resolved `TrainConfig` for an env of `env_config`."""
+def make_agent(config: TrainConfig, env_config: EnvConfig | None = None) -> Agent:
+    """The agent of a resolved `TrainConfig` for an env of `env_config` (default: the
+    config's own `env`)."""
     cfg = config
-    scale = obs_scale(env_config)
+    env_config = env_config or cfg.env
+    scale = observation.scale(env_config)
     width = cfg.mlp_hidden
     actor = Actor(net=cfg.net, out=6 if cfg.algo == "sac" else 3, scale=scale,
                   lstm_size=cfg.lstm_size, hidden=(width,) * 3)
     critic = Critic(heads=1 if cfg.algo == "ddpg" else 2, scale=scale,
                     hidden=(width,) * (2 if cfg.net == "lstm" else 3))
-    return Agent(config=cfg, actor=actor, critic=critic, obs_size=obs_size)
+    return Agent(config=cfg, actor=actor, critic=critic,
+                 obs_size=observation.size(env_config))

@@ -1,4 +1,4 @@
-"""Actor and critic networks in flax (SPEC section 5).
+"""Actor and critic networks in flax (docs/design.md, "Learners").
 
 - LSTM actor: LSTM of 32 cells -> ReLU -> Dense(3) (TD3/DDPG, tanh by the caller) or
   Dense(6) (SAC: the parameters of brax's `NormalTanhDistribution`).
@@ -18,16 +18,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from uavjax.envs.config import EnvConfig
-
 Carry = tuple  # (c, h) of an LSTM, or () for an MLP
-
-
-def obs_scale(env: EnvConfig) -> tuple[float, ...]:
-    """Per-entry scale that brings the metric observation to about [-1, 1]."""
-    return ((1.0 / env.max_range,) * env.num_beams
-            + (1.0 / env.max_speed, 1.0 / env.max_climb, 1.0 / env.max_dyaw)
-            + (1.0 / jnp.pi, 2.0 / jnp.pi, 1.0 / env.max_range))
 
 
 def _mlp(x: jnp.ndarray, hidden: Sequence[int]) -> jnp.ndarray:

@@ -1,7 +1,8 @@
 """uavjax environments: `make(scenario, task, wind, **overrides)` and the training wrappers."""
 
 from uavjax.envs.config import SCENARIOS, TASKS, WAYPOINTS, EnvConfig, make_config
-from uavjax.envs.navigation import State, UAVNavEnv, observation_names
+from uavjax.envs.navigation import State, UAVNavEnv
+from uavjax.envs.observation import names as observation_names
 from uavjax.envs.wrappers import AutoResetWrapper, wrap_for_training
 
 

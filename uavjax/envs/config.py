@@ -1,15 +1,16 @@
-"""Every number of the navigation environment (SPEC sections 1-4) in one validated config."""
+"""Every number of the navigation environment in one validated config (docs/design.md)."""
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Literal
+
+from uavjax.configtree import option
 
 SCENARIOS = (1, 2)
 TASKS = ("nav", "waypoint")
 
-# Waypoint lists of the authors' code (SPEC section 4).
+# Waypoint lists of the authors' code (docs/design.md, "Tasks").
 WAYPOINTS = {
     1: ((1.0, 1.0, 2.5), (0.0, 2.0, 3.0), (-2.0, 2.0, 2.0), (-2.0, -2.0, 2.5),
         (0.0, -2.0, 2.0), (1.0, -1.0, 3.0), (0.0, 0.0, 2.5)),
@@ -24,81 +25,73 @@ RISER_RADIUS = 0.6
 
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
-    """Configuration of `UAVNavEnv`; every field is a *default* a user may override."""
+    """Configuration of `UAVNavEnv`; every field is a default a user may override
+    (docs/design.md says where each number comes from)."""
 
-    scenario: int = 2
-    """1: the empty arena; 2: the arena with four risers."""
-    task: Literal["nav", "waypoint"] = "nav"
-    """nav: one target per episode; waypoint: an ordered list of targets."""
-    wind: bool = True
-    """Ornstein-Uhlenbeck wind on (paper) or off."""
-    xml_path: str | None = None
-    """Custom MJCF scene; default: mjcf/scenario_<scenario>.xml."""
+    scenario: int = option(2, "1: the empty arena; 2: the arena with four risers",
+                           choices=SCENARIOS)
+    task: str = option("nav", "nav: one target per episode; waypoint: the scenario's ordered "
+                       "list of targets", choices=TASKS)
+    wind: bool = option(True, "Ornstein-Uhlenbeck wind (paper: on)")
+    xml_path: str | None = option(None, "custom MJCF scene; default mjcf/scenario_<scenario>.xml")
 
     # Timing.
-    physics_dt: float = 0.01
-    """Physics time step in s (Gazebo's)."""
-    ctrl_dt: float = 0.2
-    """Control period in s (the paper's lidar runs at 5 Hz)."""
-    episode_length: int | None = None
-    """Time limit in control steps; None: 500 for nav (100 s), 2000 for waypoint (400 s)."""
+    physics_dt: float = option(0.01, "physics time step in s (Gazebo's)")
+    ctrl_dt: float = option(0.2, "control period in s (the paper's lidar runs at 5 Hz)")
+    episode_length: int | None = option(None, "time limit in control steps; default 500 for "
+                                        "nav (100 s), 2000 for waypoint (400 s)")
 
-    # Action scaling (SPEC section 3).
-    max_speed: float = 0.25
-    """Forward speed range [0, max_speed] m/s."""
-    max_climb: float = 0.25
-    """Altitude velocity range [-max_climb, max_climb] m/s."""
-    max_dyaw: float = 0.25
-    """Yaw change per control period range [-max_dyaw, max_dyaw] rad."""
+    # Action scaling.
+    max_speed: float = option(0.25, "forward speed range [0, max_speed] in m/s")
+    max_climb: float = option(0.25, "climb rate range [-max_climb, max_climb] in m/s")
+    max_dyaw: float = option(0.25, "yaw change per control period, [-max_dyaw, max_dyaw] rad")
 
     # Lidar.
-    num_beams: int = 20
-    """Beams over the 270 deg ring in the observation (20 of the 1080-beam scan)."""
-    lidar_fov_deg: float = 270.0
-    max_range: float = 10.0
-    """A miss reads max_range."""
+    num_beams: int = option(20, "lidar beams in the observation, over the ring (20 of the "
+                            "1080-beam scan)")
+    lidar_fov_deg: float = option(270.0, "field of view of the lidar ring in degrees")
+    max_range: float = option(10.0, "lidar range in m; a miss reads max_range")
 
-    # Reward and termination (SPEC section 4).
-    arrival_radius: float = 0.5
-    collision_range: float = 0.5
-    """Collision when the smallest lidar range is below this (authors' code: 0.6)."""
-    min_altitude: float = 0.2
-    max_altitude: float = 4.8
-    arrival_reward: float = 100.0
-    collision_reward: float = -10.0
+    # Reward and termination.
+    arrival_radius: float = option(0.5, "arrival when the 3-D distance to the target is below "
+                                   "this (m)")
+    collision_range: float = option(0.5, "collision when the smallest lidar range is below "
+                                    "this (m; authors' code: 0.6)")
+    min_altitude: float = option(0.2, "collision below this altitude (m)")
+    max_altitude: float = option(4.8, "collision above this altitude (m)")
+    arrival_reward: float = option(100.0, "reward at an arrival")
+    collision_reward: float = option(-10.0, "reward at a collision")
 
     # Start and targets.
-    start: tuple[float, float, float] = (0.0, 0.0, 2.5)
-    start_yaw: float = 0.0
-    random_start: bool = False
-    """Randomise start position (away from risers) and yaw; off in the paper."""
-    target_xy_range: float = 4.0
-    target_z_range: tuple[float, float] = (0.5, 4.0)
-    riser_clearance: float = 1.0
-    """Targets within this per-axis x-y distance of a riser centre are rejected."""
-    start_clearance: float = 1.0
-    """Targets within this 3-D distance of the start are rejected."""
+    start: tuple[float, float, float] = option((0.0, 0.0, 2.5), "start position (m)")
+    start_yaw: float = option(0.0, "start heading (rad)")
+    random_start: bool = option(False, "random start position (away from risers) and "
+                                "heading (paper: off)")
+    target_xy_range: float = option(4.0, "navigation targets are uniform in x, y in "
+                                    "[-range, range] m")
+    target_z_range: tuple[float, float] = option((0.5, 4.0), "navigation target altitude "
+                                                 "range (m)")
+    riser_clearance: float = option(1.0, "targets within this per-axis x-y distance of a "
+                                    "riser centre are rejected (m)")
+    start_clearance: float = option(1.0, "targets within this 3-D distance of the start are "
+                                    "rejected (m)")
 
-    # Wind (SPEC section 4).
-    wind_theta: float = 0.15
-    """OU mean reversion in 1/s."""
-    wind_sigma: float = 0.1
-    """OU diffusion in m/s/sqrt(s); the paper gives none, stationary std is sigma/sqrt(2 theta)."""
-    wind_max: float = 0.175
-    """Wind velocity clip per axis in m/s (70 % of the top speed)."""
-    wind_drag: float = 8.5
-    """Linear drag coefficient in N s/m: force = wind_drag * (air velocity - vehicle velocity).
-    Chosen so a hovering vehicle drifts at 0.085 m/s in a steady 0.175 m/s wind (SPEC: 0.05..0.12)."""
+    # Wind.
+    wind_theta: float = option(0.15, "OU mean reversion in 1/s")
+    wind_sigma: float = option(0.1, "OU diffusion in m/s/sqrt(s) (the paper gives none; the "
+                               "stationary std is sigma/sqrt(2 theta))")
+    wind_max: float = option(0.175, "wind velocity clip per axis in m/s (70 % of the top "
+                             "speed)")
+    wind_drag: float = option(8.5, "linear drag in N s/m, force = wind_drag (air velocity - "
+                              "vehicle velocity); a hovering vehicle drifts at 0.085 m/s in "
+                              "a steady 0.175 m/s wind")
 
     # Low-level controller (stands in for RotorS' Lee controller).
-    vel_gain: float = 4.7
-    """Velocity P gain in 1/s."""
-    att_freq: float = 12.0
-    """Roll/pitch attitude loop natural frequency in rad/s."""
-    yaw_freq: float = 4.0
-    """Yaw loop natural frequency in rad/s (yaw authority is small: 0.016 m drag constant)."""
-    max_tilt_deg: float = 30.0
-    """Commanded tilt limit."""
+    vel_gain: float = option(4.7, "velocity P gain in 1/s")
+    att_freq: float = option(12.0, "roll/pitch attitude loop natural frequency in rad/s")
+    yaw_freq: float = option(4.0, "yaw loop natural frequency in rad/s (yaw authority is "
+                             "small: 0.016 m drag constant)")
+    max_tilt_deg: float = option(30.0, "commanded tilt limit in degrees")
 
     def __post_init__(self):
         def fail(msg: str):

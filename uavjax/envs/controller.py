@@ -1,4 +1,4 @@
-"""Low-level quadrotor controller, run at every physics step (SPEC section 2).
+"""Low-level quadrotor controller, run at every physics step (docs/design.md, "Vehicle").
 
 It stands in for the Lee geometric controller of RotorS: a world-frame velocity set-point
 and a yaw set-point become a desired acceleration (velocity P gain, gravity compensation and

@@ -1,4 +1,4 @@
-"""Horizontal ring lidar from the quadrotor's lidar site, by `mjx.ray` (SPEC section 3).
+"""Horizontal ring lidar from the quadrotor's lidar site, by `mjx.ray` (docs/design.md).
 
 Beam k of n points at -fov/2 + k fov/n about the nose, in the body's x-y plane (so it tilts
 with the vehicle, as a mounted sensor does). With fov 270 deg the 20-beam ring of the

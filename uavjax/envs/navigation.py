@@ -2,10 +2,10 @@
 
 Pure `reset(rng) -> State` and `step(state, action) -> State` (brax's `Env` interface, in
 the style of mujoco_playground's `MjxEnv`). One control step: scale the action to a velocity
-and yaw set-point (SPEC section 3), run `substeps` physics steps of `mjx.step` under the
+and yaw set-point, run `substeps` physics steps of `mjx.step` under the
 low-level controller and the wind drag (`lax.scan`), advance the OU wind, scan the lidar,
-then reward and termination (SPEC section 4). Time limits, vectorisation and auto-reset are
-wrappers (`uavjax.envs.wrappers`).
+then reward and termination (docs/design.md has the numbers). Time limits, vectorisation
+and auto-reset are wrappers (`uavjax.envs.wrappers`).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from brax.envs import base as brax_base
 from flax import struct
 from mujoco import mjx
 
-from uavjax.envs import controller, lidar, scene, wind
+from uavjax.envs import controller, lidar, observation, scene, wind
 from uavjax.envs.config import RISER_CENTRES, WAYPOINTS, EnvConfig
 
 # Candidates drawn per rejection-sampled target; P(all rejected) < 1e-17.
@@ -63,7 +63,7 @@ class UAVNavEnv(brax_base.Env):
     # brax Env interface -------------------------------------------------------------------
     @property
     def observation_size(self) -> int:
-        return self.config.num_beams + 6
+        return observation.size(self.config)
 
     @property
     def action_size(self) -> int:
@@ -265,7 +265,8 @@ class UAVNavEnv(brax_base.Env):
                              done=f32(done), metrics=metrics, info=info)
 
     def _observe(self, data, ranges, target, prev_action) -> jnp.ndarray:
-        """26 values: ranges, previous command, heading, elevation and distance to target."""
+        """The observation (uavjax.envs.observation): ranges, previous command, heading,
+        elevation and distance to the target."""
         rel = target - self.position(data)
         yaw = controller.yaw_of(self.quaternion(data))
         heading = wrap_angle(jnp.arctan2(rel[1], rel[0]) - yaw)
@@ -274,9 +275,4 @@ class UAVNavEnv(brax_base.Env):
         dist = jnp.linalg.norm(rel)
         return jnp.concatenate([ranges, prev_action, jnp.stack([heading, elevation, dist])])
 
-
-def observation_names(num_beams: int = 20) -> list[str]:
-    """Names of the observation entries, in order."""
-    return ([f"lidar_{k}" for k in range(num_beams)]
-            + ["prev_speed", "prev_climb", "prev_dyaw", "heading", "elevation", "distance"])
 

@@ -1,4 +1,4 @@
-"""Loading and checking the MJCF scenes under mjcf/ (SPEC section 1)."""
+"""Loading and checking the MJCF scenes under mjcf/ (docs/design.md, "Worlds")."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Ornstein-Uhlenbeck wind in 3 axes and the drag through which it acts (SPEC section 4)."""
+"""Ornstein-Uhlenbeck wind in 3 axes and the drag through which it acts (docs/design.md)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The paper's evaluation protocol (SPEC section 6): paired batched trials, metrics, tables.
+"""The paper's evaluation protocol: paired batched trials, metrics, run discovery, tables.
 
 Every approach of a setting flies the same trials: one key (from the seed) gives the same
 targets and wind to all of them. The 100 trials are one jitted batched rollout
@@ -22,8 +22,8 @@ import numpy as np
 
 import uavjax.envs as envs
 from uavjax import checkpoint, evaluation
+from uavjax.agents.config import APPROACHES, approach_of
 from uavjax.baselines import bug2
-from uavjax.cli import APPROACHES
 from uavjax.policy import Policy
 
 BUG2 = "3DBUG2"
@@ -52,14 +52,6 @@ PAPER_WAYPOINT = {
     (2, "3DNDRL-S"): (0, None, None, 3.46), (2, "3DNDRL-D"): (0, None, None, 2.24),
     (2, BUG2): (3, 90.95, 93.07, 11.42),
 }
-
-
-def approach_of(config) -> str:
-    """Paper name of a run's (algo, net)."""
-    for name, pair in APPROACHES.items():
-        if pair == (config.algo, config.net):
-            return name
-    return f"{config.algo}-{config.net}"
 
 
 def trial_key(seed: int) -> jax.Array:
@@ -141,8 +133,8 @@ def evaluate(env, trials: int, seed: int, policy: Policy | None = None,
 # Run discovery --------------------------------------------------------------------------
 def find_runs(root: Path) -> dict[tuple[str, int], Path]:
     """(approach, scenario) -> run directory under `root`: runs with a checkpoint, trained
-    with the paper's wind and sensors (no env overrides); of several, the one trained
-    longest (then the newest)."""
+    in the paper's environment (every EnvConfig field at its default but the scenario); of
+    several, the one trained longest (then the newest)."""
     found: dict[tuple[str, int], tuple[tuple, Path]] = {}
     for config_path in sorted(Path(root).glob("*/config.json")):
         run_dir = config_path.parent
@@ -151,9 +143,9 @@ def find_runs(root: Path) -> dict[tuple[str, int], Path]:
             step = checkpoint.latest_step(run_dir)
         except (checkpoint.CheckpointError, ValueError, OSError):
             continue
-        if step is None or not cfg.wind or cfg.env_overrides:
+        if step is None or cfg.env != envs.EnvConfig(scenario=cfg.env.scenario):
             continue
-        key = (approach_of(cfg), cfg.scenario)
+        key = (approach_of(cfg), cfg.env.scenario)
         rank = (step, config_path.stat().st_mtime)
         if key[0] in APPROACHES and (key not in found or rank > found[key][0]):
             found[key] = (rank, run_dir)

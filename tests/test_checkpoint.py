@@ -1,0 +1,110 @@
+"""Checkpoints: leaves keyed by tree path (a field added later does not strand a run), the
+replay buffer only in the latest checkpoint, a failed write (full disk) leaves the previous
+one usable, and configs of older versions still read."""
+
+import dataclasses
+import errno
+import json
+
+import numpy as np
+import orbax.checkpoint as ocp
+import pytest
+from flax import struct
+
+from stub_env import CONFIG as STUB
+from stub_env import TINY, StubEnv
+from uavjax import checkpoint, training
+from uavjax.agents.config import TrainConfig
+
+CFG = TrainConfig(env=STUB, mlp_hidden=16, num_envs=2, buffer_size=64).resolve()
+
+
+@struct.dataclass
+class Old:
+    params: dict
+    buffer: dict
+
+
+@struct.dataclass
+class New:  # Old with a field added (and its fields in another order)
+    ep_count: np.ndarray
+    buffer: dict
+    params: dict
+
+
+def test_leaves_are_keyed_by_path_and_an_added_field_starts_from_its_initial_value(tmp_path):
+    old = Old(params={"w": np.arange(3.0), "b": np.ones(2)}, buffer={"obs": np.arange(8.0)})
+    checkpoint.save(tmp_path, 10, old, old.params, CFG)
+    template = New(ep_count=np.full(4, 7), buffer={"obs": np.zeros(8)},
+                   params={"w": np.zeros(3), "b": np.zeros(2)})
+    notes = []
+    step, new = checkpoint.restore_state(tmp_path, template, report=notes.append)
+    assert step == 10
+    np.testing.assert_array_equal(new.params["w"], old.params["w"])
+    np.testing.assert_array_equal(new.buffer["obs"], old.buffer["obs"])
+    np.testing.assert_array_equal(new.ep_count, 7)  # the template's value
+    assert len(notes) == 1 and "predates ep_count" in notes[0]
+
+    wrong = template.replace(params={"w": np.zeros(4), "b": np.zeros(2)})
+    with pytest.raises(checkpoint.CheckpointError, match=r"has params\.w of shape \(3,\) "
+                                                         r"where this run has \(4,\)"):
+        checkpoint.restore_state(tmp_path, wrong)
+
+
+def test_a_checkpoint_keyed_by_position_is_refused_in_one_line(tmp_path):
+    """What uavjax wrote before path keys: leaves named "0", "1", ..."""
+    with ocp.CheckpointManager((tmp_path / "checkpoints").absolute(),
+                               options=ocp.CheckpointManagerOptions(create=True)) as mngr:
+        mngr.save(5, args=ocp.args.Composite(
+            state=ocp.args.StandardSave({"0": np.zeros(3), "1": np.ones(2)}),
+            config=ocp.args.JsonSave(CFG.to_json())))
+    template = Old(params={"w": np.zeros(3)}, buffer={"obs": np.zeros(2)})
+    with pytest.raises(checkpoint.CheckpointError, match="keys its state by position"):
+        checkpoint.restore_state(tmp_path, template)
+
+
+def test_only_the_latest_checkpoint_keeps_the_replay_buffer(tmp_path):
+    cfg = dataclasses.replace(TINY, total_steps=6 * 16 * 8)
+    training.train(cfg, tmp_path, progress=False, env=StubEnv())
+    steps = sorted(checkpoint.size_bytes(tmp_path))
+    assert steps == [512, 768]  # two kept
+    older, latest = (tmp_path / "checkpoints" / str(s) for s in steps)
+    assert not (older / checkpoint.BUFFER).exists() and (latest / checkpoint.BUFFER).is_dir()
+    assert (older / "policy").is_dir() and (older / "state").is_dir()
+    sizes = checkpoint.size_bytes(tmp_path)
+    obs_bytes = cfg.buffer_size * STUB.num_beams * 4
+    assert sizes[768] > sizes[512] + obs_bytes  # the buffer's observations at least
+
+
+def test_a_full_disk_ends_the_run_in_one_line_and_keeps_the_last_checkpoint(tmp_path,
+                                                                            monkeypatch):
+    cfg = TINY
+    real_save = ocp.CheckpointManager.save
+    calls = []
+
+    def save_until_the_disk_is_full(self, step, *args, **kw):
+        calls.append(step)
+        if len(calls) == 2:  # the second checkpoint's write fails
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_save(self, step, *args, **kw)
+
+    monkeypatch.setattr(ocp.CheckpointManager, "save", save_until_the_disk_is_full)
+    with pytest.raises(checkpoint.CheckpointWriteError) as err:
+        training.train(cfg, tmp_path, progress=False, env=StubEnv())
+    message = str(err.value)
+    assert "\n" not in message and "No space left on device" in message
+    assert "the last complete checkpoint is step 256" in message
+    monkeypatch.setattr(ocp.CheckpointManager, "save", real_save)
+    training.train(cfg, tmp_path, resume=True, progress=False, env=StubEnv())
+    assert checkpoint.latest_step(tmp_path) == cfg.total_steps
+
+
+def test_configs_of_runs_before_the_config_tree_still_read(tmp_path):
+    flat = {k: v for k, v in CFG.to_json().items() if k != "env"}
+    flat |= {"scenario": 1, "task": "nav", "wind": False, "episode_length": 20,
+             "env_overrides": {"num_beams": 4, "target_z_range": [0.5, 4.0]}}
+    cfg = TrainConfig.from_json(json.loads(json.dumps(flat)))
+    assert cfg.env == dataclasses.replace(STUB, target_z_range=(0.5, 4.0)) == STUB
+    assert TrainConfig.from_json(json.loads(json.dumps(CFG.to_json()))) == CFG
+    with pytest.raises(ValueError, match=r"unknown option\(s\) in config.env: lidar_hz"):
+        TrainConfig.from_json(CFG.to_json() | {"env": {"lidar_hz": 5}})

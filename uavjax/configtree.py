@@ -1,0 +1,78 @@
+"""The configuration tree: frozen dataclasses whose fields carry their help text.
+
+`TrainConfig` (uavjax.agents.config) holds an `EnvConfig` (uavjax.envs.config) in its `env`
+field; both declare every field with `option(default, help)`. From that one tree come the
+command lines (`uavjax.cli.add_config_arguments`), the JSON of a run (`to_dict` /
+`from_dict`, which turns JSON lists back into the tuples the fields declare) and the
+checks of a resume (`diff`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import types
+import typing
+from typing import Any
+
+
+def option(default: Any, help: str, choices: tuple | None = None,  # noqa: A002
+           **kw) -> Any:
+    """A dataclass field with its help text (and, for the command line, its choices)."""
+    meta = {"help": help} | ({"choices": choices} if choices is not None else {})
+    if isinstance(default, (list, dict, set)) or dataclasses.is_dataclass(default):
+        return dataclasses.field(default_factory=lambda: default, metadata=meta, **kw)
+    return dataclasses.field(default=default, metadata=meta, **kw)
+
+
+@functools.cache
+def field_types(cls: type) -> dict[str, Any]:
+    """Resolved type hints of a config dataclass (the modules use `from __future__`)."""
+    return typing.get_type_hints(cls)
+
+
+def base_type(hint: Any) -> tuple[Any, bool]:
+    """(the type without `| None`, whether None is allowed)."""
+    args = typing.get_args(hint)
+    if typing.get_origin(hint) in (typing.Union, types.UnionType) and type(None) in args:
+        rest = [a for a in args if a is not type(None)]
+        return rest[0], True
+    return hint, False
+
+
+def to_dict(config: Any) -> dict:
+    """The tree as JSON-ready nested dicts."""
+    return dataclasses.asdict(config)
+
+
+def from_dict(cls: type, data: dict, where: str = "") -> Any:
+    """Rebuild `cls` from `to_dict` output (after a JSON round trip); unknown keys and
+    invalid values are a one-line ValueError."""
+    if not isinstance(data, dict):
+        raise ValueError(f"config{where} must be a mapping, got {type(data).__name__}")
+    hints = field_types(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ValueError(f"unknown option(s) in config{where}: {', '.join(unknown)}")
+    kw = {}
+    for name, value in data.items():
+        hint, _ = base_type(hints[name])
+        if dataclasses.is_dataclass(hint) and value is not None:
+            value = from_dict(hint, value, f"{where}.{name}")
+        elif typing.get_origin(hint) is tuple and isinstance(value, list):
+            value = tuple(value)
+        kw[name] = value
+    return cls(**kw)
+
+
+def diff(a: Any, b: Any, prefix: str = "") -> list[tuple[str, Any, Any]]:
+    """(dotted name, a's value, b's value) for every leaf field that differs."""
+    out = []
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if dataclasses.is_dataclass(x) and dataclasses.is_dataclass(y):
+            out += diff(x, y, f"{prefix}{f.name}.")
+        elif x != y:
+            out.append((prefix + f.name, x, y))
+    return out
