@@ -37,8 +37,15 @@ def sequences(key, batch, length, first=None, terminal=None, carry=None):
             jnp.full((batch, length, 32), 0.3), jnp.full((batch, length, 32), -0.2)))
 
 
+def jit_unroll(agent, burn_in, memoryless=False):
+    """`unroll` of the agent's actor, jitted (eager flax ops are slow)."""
+    return jax.jit(lambda params, seq: unroll(agent.actor.apply, params, seq, burn_in,
+                                              memoryless, True))
+
+
 def reference_unroll(agent, params, seq, burn_in):
     """Step by step in Python: start from the stored carry, zero it at every `first`."""
+    apply = jax.jit(agent.actor.apply)
     outs = []
     for b in range(seq.obs.shape[0]):
         carry = jax.tree.map(lambda c: c[b, 0], seq.carry)
@@ -46,7 +53,7 @@ def reference_unroll(agent, params, seq, burn_in):
         for t in range(seq.obs.shape[1]):
             if seq.first[b, t] > 0:
                 carry = agent.initial_carry()
-            out, carry = agent.actor.apply(params, seq.obs[b, t], carry)
+            out, carry = apply(params, seq.obs[b, t], carry)
             row.append(out)
         outs.append(jnp.stack(row)[burn_in:])
     return jnp.stack(outs)
@@ -54,10 +61,11 @@ def reference_unroll(agent, params, seq, burn_in):
 
 def test_unroll_matches_step_by_step_and_resets_at_episode_start():
     agent = agent_for("td3", "lstm", seq_len=6, burn_in=3)
-    params, _ = agent.init(jax.random.PRNGKey(0))
+    params, _ = jax.jit(agent.init)(jax.random.PRNGKey(0))
     first = jnp.zeros((3, 9)).at[0, 5].set(1).at[1, 1].set(1).at[1, 7].set(1)
     seq = sequences(jax.random.PRNGKey(1), 3, 9, first=first)
-    out, _ = unroll(agent.actor.apply, params.actor, seq, 3, False, True)
+    run = jit_unroll(agent, burn_in=3)
+    out, _ = run(params.actor, seq)
     np.testing.assert_allclose(out, reference_unroll(agent, params.actor, seq, 3), atol=1e-5)
 
     # Nothing before an episode start leaks past it: change the earlier steps and the
@@ -66,7 +74,7 @@ def test_unroll_matches_step_by_step_and_resets_at_episode_start():
                       carry=(jnp.ones((3, 9, 32)), jnp.ones((3, 9, 32))))
     mixed = seq.replace(obs=seq.obs.at[0, :5].set(other.obs[0, :5]).at[1, :1].set(
         other.obs[1, :1]), carry=other.carry)
-    out2, _ = unroll(agent.actor.apply, params.actor, mixed, 3, False, True)
+    out2, _ = run(params.actor, mixed)
     np.testing.assert_allclose(out2[0, 5 - 3:], out[0, 5 - 3:], atol=1e-6)
     np.testing.assert_allclose(out2[1], out[1], atol=1e-6)
     # ... while a sequence without a start does depend on its stored carry.
@@ -76,10 +84,10 @@ def test_unroll_matches_step_by_step_and_resets_at_episode_start():
 def test_next_output_continues_the_episode_history():
     """The output at next_obs uses the carry after obs, even at an episode's last step."""
     agent = agent_for("td3", "lstm", seq_len=4, burn_in=0)
-    params, _ = agent.init(jax.random.PRNGKey(0))
+    params, _ = jax.jit(agent.init)(jax.random.PRNGKey(0))
     first = jnp.zeros((1, 4)).at[0, 2].set(1)
     seq = sequences(jax.random.PRNGKey(3), 1, 4, first=first)
-    _, next_out = unroll(agent.actor.apply, params.actor, seq, 0, False, True)
+    _, next_out = jit_unroll(agent, burn_in=0)(params.actor, seq)
     carry = jax.tree.map(lambda c: c[0, 0], seq.carry)
     for t in range(2):
         _, carry = agent.actor.apply(params.actor, seq.obs[0, t], carry)
@@ -90,9 +98,9 @@ def test_next_output_continues_the_episode_history():
 def test_memoryless_lstm_ignores_history():
     agent = agent_for("td3", "lstm", seq_len=1)
     assert agent.config.memoryless and agent.config.burn_in == 0
-    params, _ = agent.init(jax.random.PRNGKey(0))
+    params, _ = jax.jit(agent.init)(jax.random.PRNGKey(0))
     seq = sequences(jax.random.PRNGKey(4), 4, 1)
-    out, _ = unroll(agent.actor.apply, params.actor, seq, 0, True, True)
+    out, _ = jit_unroll(agent, burn_in=0, memoryless=True)(params.actor, seq)
     zero_carry = agent.initial_carry()
     expected = jnp.stack([agent.actor.apply(params.actor, seq.obs[b, 0], zero_carry)[0]
                           for b in range(4)])
@@ -111,13 +119,14 @@ def test_buffer_samples_contiguous_steps_of_one_env():
     buffer = make_buffer(num_envs, num_envs * 20, 8, length)
     example = jax.tree.map(lambda x: x[0, 0], sequences(jax.random.PRNGKey(0), 1, 1))
     state = buffer.init(example)
+    add, sample = jax.jit(buffer.add), jax.jit(buffer.sample)
     for t in range(30):  # wraps around the 20-step ring
         step = jax.tree.map(lambda x: jnp.broadcast_to(x, (num_envs, 1) + x.shape), example)
         obs = jnp.zeros((num_envs, 1, OBS)).at[:, 0, 0].set(jnp.arange(num_envs))
         step = step.replace(obs=obs.at[:, 0, 1].set(t))
-        state = buffer.add(state, step)
+        state = add(state, step)
     for k in range(5):
-        seq = buffer.sample(state, jax.random.PRNGKey(k)).experience
+        seq = sample(state, jax.random.PRNGKey(k)).experience
         env_id, time = seq.obs[..., 0], seq.obs[..., 1]
         assert np.all(env_id == env_id[:, :1])
         assert np.all(np.diff(time, axis=1) == 1)
@@ -127,9 +136,10 @@ def test_buffer_samples_contiguous_steps_of_one_env():
 @pytest.mark.parametrize("algo", ["td3", "sac", "ddpg"])
 def test_terminal_steps_do_not_bootstrap_truncated_ones_do(algo):
     agent = agent_for(algo, "lstm", seq_len=4, burn_in=2)
-    params, _ = agent.init(jax.random.PRNGKey(0))
+    params, _ = jax.jit(agent.init)(jax.random.PRNGKey(0))
     key = jax.random.PRNGKey(5)
 
+    @jax.jit
     def loss(seq):
         train = jax.tree.map(lambda x: x[:, 2:], seq)
         return agent._critic_loss(params.critic, params, seq, train, key)[0]
@@ -140,14 +150,17 @@ def test_terminal_steps_do_not_bootstrap_truncated_ones_do(algo):
         assert (abs(float(loss(seq)) - float(loss(moved))) > 1e-6) == bootstraps
 
 
-@pytest.mark.parametrize("algo, net", [("td3", "lstm"), ("sac", "lstm"), ("ddpg", "mlp"),
-                                       ("sac", "mlp"), ("td3", "mlp"), ("ddpg", "lstm")])
+@pytest.mark.parametrize("algo, net", [  # one per algorithm in the fast tier
+    ("td3", "lstm"), ("sac", "lstm"), ("ddpg", "mlp"),
+    pytest.param("sac", "mlp", marks=pytest.mark.slow),
+    pytest.param("td3", "mlp", marks=pytest.mark.slow),
+    pytest.param("ddpg", "lstm", marks=pytest.mark.slow)])
 def test_updates_stay_finite_and_fit_the_critic(algo, net):
     """300 updates on a fixed batch of synthetic sequences: finite losses and parameters,
     the critic loss falls, the target nets move towards the online ones."""
     agent = agent_for(algo, net, seq_len=None, critic_lr=3e-3)
     cfg = agent.config
-    params, opt = agent.init(jax.random.PRNGKey(0))
+    params, opt = jax.jit(agent.init)(jax.random.PRNGKey(0))
     nseq = cfg.batch_size // cfg.seq_len
     seq = sequences(jax.random.PRNGKey(7), nseq, cfg.sample_length,
                     terminal=jnp.zeros((nseq, cfg.sample_length)).at[:, -1].set(1.0),

@@ -4,10 +4,13 @@ import functools
 
 import jax
 import numpy as np
+import pytest
 from brax.training.agents.sac import networks as sac_networks
 from brax.training.agents.sac import train as sac
 
 import uavjax.envs as envs
+
+pytestmark = pytest.mark.slow  # brax's own SAC compiles for about a minute
 
 
 def test_brax_sac_runs_on_our_env():

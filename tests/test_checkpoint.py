@@ -64,16 +64,16 @@ def test_a_checkpoint_keyed_by_position_is_refused_in_one_line(tmp_path):
 
 
 def test_only_the_latest_checkpoint_keeps_the_replay_buffer(tmp_path):
-    cfg = dataclasses.replace(TINY, total_steps=6 * 16 * 8)
+    cfg = TINY
     training.train(cfg, tmp_path, progress=False, env=StubEnv())
     steps = sorted(checkpoint.size_bytes(tmp_path))
-    assert steps == [512, 768]  # two kept
+    assert steps == [256, 512]
     older, latest = (tmp_path / "checkpoints" / str(s) for s in steps)
     assert not (older / checkpoint.BUFFER).exists() and (latest / checkpoint.BUFFER).is_dir()
     assert (older / "policy").is_dir() and (older / "state").is_dir()
     sizes = checkpoint.size_bytes(tmp_path)
     obs_bytes = cfg.buffer_size * STUB.num_beams * 4
-    assert sizes[768] > sizes[512] + obs_bytes  # the buffer's observations at least
+    assert sizes[512] > sizes[256] + obs_bytes  # the buffer's observations at least
 
 
 def test_a_full_disk_ends_the_run_in_one_line_and_keeps_the_last_checkpoint(tmp_path,

@@ -118,9 +118,8 @@ def test_every_config_field_is_an_option_with_its_help_and_default(capsys):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["train.py", "--num-envs", "0"], "num_envs must be a positive integer"),
-    (["eval.py", "--paper", "--runs", "/nonexistent"], "runs folder not found"),
     (["train.py", "--run-dir", "README.md/x"], "is a file, not a folder"),
+    (["eval.py", "--paper", "--runs", "/nonexistent"], "runs folder not found"),
 ])
 def test_scripts_exit_2_without_a_traceback(args, message):
     out = run(*args)

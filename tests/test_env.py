@@ -52,6 +52,7 @@ def test_heading_is_wrapped(calm1):
     np.testing.assert_allclose(obs[23], np.deg2rad(20.0), atol=1e-5)
 
 
+@pytest.mark.slow
 def test_no_nan_over_1000_random_steps_of_64_envs(windy2):
     env = wrap_for_training(windy2.env, episode_length=100)
 
@@ -72,6 +73,7 @@ def test_no_nan_over_1000_random_steps_of_64_envs(windy2):
     assert float(jnp.max(jnp.abs(s.info["wind"]))) <= 0.175
 
 
+@pytest.mark.slow  # compiles an env of its own
 def test_reset_and_step_trace_once():
     env = envs.make(scenario=1, task="nav", wind=True)
     reset = jax.jit(chex.assert_max_traces(env.reset, n=1))

@@ -56,6 +56,7 @@ def test_collision_by_lidar_wall(nav1):
     assert float(out.metrics["collision"]) == 1.0 and float(out.metrics["success"]) == 0.0
 
 
+@pytest.mark.slow  # compiles scenario 2 without wind, for this test only
 def test_collision_by_lidar_riser():
     j = jitted(2, "nav", False)
     s = j.reset(jax.random.PRNGKey(0))
@@ -83,6 +84,7 @@ def test_collision_beats_arrival(nav1):
     assert float(out.reward) == -10.0 and float(out.metrics["success"]) == 0.0
 
 
+@pytest.mark.slow
 def test_time_limit_is_truncation_not_termination(calm1):
     reset, step = wrapped(calm1, episode_length=3)
     s = reset(jax.random.split(jax.random.PRNGKey(0), 2))
@@ -102,6 +104,7 @@ def test_time_limit_is_truncation_not_termination(calm1):
     np.testing.assert_array_equal(s.done, 0.0)
 
 
+@pytest.mark.slow
 def test_termination_is_not_truncation(calm1):
     reset, step = wrapped(calm1, episode_length=3)  # shared with the test above
     s = reset(jax.random.split(jax.random.PRNGKey(0), 2))
@@ -113,6 +116,7 @@ def test_termination_is_not_truncation(calm1):
     assert float(s.info["final_obs"][0, 25]) != float(s.obs[0, 25])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario", [1, 2])
 def test_waypoints_advance_and_complete(scenario):
     j = jitted(scenario, "waypoint", False)
@@ -132,6 +136,7 @@ def test_waypoints_advance_and_complete(scenario):
     assert float(end.metrics["success"]) == 1.0 and int(end.info["waypoint"]) == len(wps)
 
 
+@pytest.mark.slow
 def test_auto_reset_is_a_full_reset_with_fresh_wind(windy2):
     """A finished env restarts exactly as `reset` with its own next key: new target, new wind."""
     reset, step = wrapped(windy2, episode_length=2)

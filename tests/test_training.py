@@ -44,8 +44,13 @@ def test_short_run_learns_to_reach_near_targets(algo, tmp_path):
     assert final["eval_success"] >= max(0.7, untrained + 0.5), rows
 
 
-@pytest.mark.parametrize("algo, net", [("td3", "lstm"), ("sac", "lstm"), ("ddpg", "mlp"),
-                                       ("sac", "mlp"), ("td3", "mlp"), ("ddpg", "lstm")])
+@pytest.mark.parametrize("algo, net", [  # the updates of each are in test_agents too
+    ("td3", "lstm"),
+    pytest.param("sac", "mlp", marks=pytest.mark.slow),
+    pytest.param("sac", "lstm", marks=pytest.mark.slow),
+    pytest.param("ddpg", "mlp", marks=pytest.mark.slow),
+    pytest.param("td3", "mlp", marks=pytest.mark.slow),
+    pytest.param("ddpg", "lstm", marks=pytest.mark.slow)])
 def test_every_algorithm_and_net_trains_without_nan(algo, net):
     cfg = dataclasses.replace(TINY, algo=algo, net=net, learning_starts=0).resolve()
     trainer = training.make_trainer(cfg, StubEnv(cfg.env))
@@ -175,10 +180,20 @@ def test_mismatched_missing_or_corrupt_checkpoints_are_refused(tmp_path):
         uavjax.load_policy(corrupt)
 
 
-def test_non_finite_training_stops_with_a_clear_error(tmp_path):
-    cfg = dataclasses.replace(TINY, critic_lr=1e30, actor_lr=1e30, total_steps=2 * 16 * 8)
-    with pytest.raises(training.NonFiniteError, match="non-finite loss or parameters"):
-        train(cfg, tmp_path)
+def test_non_finite_training_stops_with_a_clear_error(tmp_path, monkeypatch):
+    """A NaN in the critic (here put there by hand, in TINY's compiled trainer) stops the
+    run at the first chunk, before anything is saved."""
+    real_init = training.Trainer.init
+
+    def poisoned(self, seed=None):
+        ts = real_init(self, seed)
+        critic = jax.tree.map(lambda x: x.at[...].set(jnp.nan), ts.params.critic)
+        return ts.replace(params=ts.params.replace(critic=critic))
+
+    monkeypatch.setattr(training.Trainer, "init", poisoned)
+    with pytest.raises(training.NonFiniteError, match="non-finite loss or parameters in the "
+                                                      "chunk ending at step 128"):
+        train(TINY, tmp_path)
     assert checkpoint.latest_step(tmp_path) is None  # nothing non-finite was saved
 
 
