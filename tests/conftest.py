@@ -53,10 +53,13 @@ def jitted(scenario=1, task="nav", wind=False, **kw) -> Jitted:
 
 
 _WRAPPED = {}
+WRAPPED_LENGTH, WRAPPED_ENVS = 50, 64
 
 
 def wrapped(j: Jitted, episode_length: int):
-    """(reset, step) of `j.env` wrapped for training, jitted once per session."""
+    """(reset, step) of `j.env` wrapped for training, jitted once per session (the tests of
+    the wrappers share `wrapped(windy2, WRAPPED_LENGTH)` at `WRAPPED_ENVS` envs: one
+    compile)."""
     key = (id(j), episode_length)
     if key not in _WRAPPED:
         env = envs.wrap_for_training(j.env, episode_length=episode_length)

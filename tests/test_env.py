@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import uavjax.envs as envs
-from conftest import jitted
-from uavjax.envs import observation_names, wrap_for_training
+from conftest import WRAPPED_ENVS, WRAPPED_LENGTH, jitted, wrapped
+from uavjax.envs import observation_names
 
 
 def test_observation_layout(calm1):
@@ -54,22 +54,17 @@ def test_heading_is_wrapped(calm1):
 
 @pytest.mark.slow
 def test_no_nan_over_1000_random_steps_of_64_envs(windy2):
-    env = wrap_for_training(windy2.env, episode_length=100)
-
-    @jax.jit
-    def rollout(key):
-        k_reset, k_act = jax.random.split(key)
-        s = env.reset(jax.random.split(k_reset, 64))
-
-        def body(s, k):
-            s = env.step(s, jax.random.uniform(k, (64, 3), minval=-1, maxval=1))
-            return s, (jnp.all(jnp.isfinite(s.obs)), s.done, s.metrics["nonfinite"])
-        return jax.lax.scan(body, s, jax.random.split(k_act, 1000))
-
-    s, (finite, done, nonfinite) = rollout(jax.random.PRNGKey(0))
-    assert bool(jnp.all(finite)) and float(jnp.sum(nonfinite)) == 0.0
+    reset, step = wrapped(windy2, WRAPPED_LENGTH)
+    s = reset(jax.random.split(jax.random.PRNGKey(0), WRAPPED_ENVS))
+    finite, done, nonfinite = [], [], []
+    for k in jax.random.split(jax.random.PRNGKey(1), 1000):
+        s = step(s, jax.random.uniform(k, (WRAPPED_ENVS, 3), minval=-1, maxval=1))
+        finite.append(jnp.all(jnp.isfinite(s.obs)))
+        done.append(jnp.sum(s.done))
+        nonfinite.append(jnp.sum(s.metrics["nonfinite"]))
+    assert bool(jnp.all(jnp.stack(finite))) and float(sum(nonfinite)) == 0.0
     chex.assert_tree_all_finite(s.data.qpos)
-    assert float(jnp.sum(done)) > 64  # episodes end and restart
+    assert float(sum(done)) >= 1000 // WRAPPED_LENGTH * WRAPPED_ENVS  # episodes restart
     assert float(jnp.max(jnp.abs(s.info["wind"]))) <= 0.175
 
 

@@ -5,6 +5,7 @@ scenario 1, 8 trials)."""
 
 import csv
 import json
+import re
 
 import jax
 import numpy as np
@@ -86,7 +87,7 @@ def test_run_discovery_takes_the_papers_env_and_the_longest_run(tmp_path):
 def test_bug2_reaches_every_target_in_the_empty_arena_in_wind(tmp_path, capsys):
     assert eval_py.main(["--approach", "bug2", *TRIALS, "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert "success                           100 % (8/8)" in out
+    assert re.search(r"^success +100 % \(8/8\)$", out, re.M), out
     summary = json.loads((tmp_path / "3DBUG2-s1-nav-seed0.json").read_text())[0]
     assert summary["approach"] == "3DBUG2" and summary["wind"] and summary["trials"] == 8
     m = summary["metrics"]

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from conftest import jitted, wrapped
+from conftest import WRAPPED_ENVS, WRAPPED_LENGTH, jitted, wrapped
 from uavjax.envs import WAYPOINTS
 
 HOVER = jnp.array([-1.0, 0.0, 0.0])  # zero speed, zero climb, zero yaw change
@@ -56,9 +56,8 @@ def test_collision_by_lidar_wall(nav1):
     assert float(out.metrics["collision"]) == 1.0 and float(out.metrics["success"]) == 0.0
 
 
-@pytest.mark.slow  # compiles scenario 2 without wind, for this test only
-def test_collision_by_lidar_riser():
-    j = jitted(2, "nav", False)
+def test_collision_by_lidar_riser(windy2):
+    j = windy2  # one step of wind moves the vehicle by under 2 cm
     s = j.reset(jax.random.PRNGKey(0))
     # 0.3 m from the riser at (2, 2) (radius 0.6), which is to the vehicle's left.
     out = j.step(place(j, s, [2.0, 1.1, 2.5], target=[-3, -3, 2.5]), HOVER)
@@ -85,39 +84,43 @@ def test_collision_beats_arrival(nav1):
 
 
 @pytest.mark.slow
-def test_time_limit_is_truncation_not_termination(calm1):
-    reset, step = wrapped(calm1, episode_length=3)
-    s = reset(jax.random.split(jax.random.PRNGKey(0), 2))
-    actions = jnp.tile(HOVER, (2, 1))
+def test_time_limit_is_truncation_not_termination(windy2):
+    """Hovering in wind (it drifts under 1 m in the 10 s limit): every episode reaches the
+    limit, which is a truncation; the auto-reset then starts a new one."""
+    reset, step = wrapped(windy2, WRAPPED_LENGTH)
+    s = reset(jax.random.split(jax.random.PRNGKey(0), WRAPPED_ENVS))
+    actions = jnp.tile(HOVER, (WRAPPED_ENVS, 1))
     first_targets = np.asarray(s.info["target"])
-    for k in range(3):
+    for k in range(WRAPPED_LENGTH):
         s = step(s, actions)
-        expect = 1.0 if k == 2 else 0.0
+        expect = 1.0 if k == WRAPPED_LENGTH - 1 else 0.0
         np.testing.assert_array_equal(s.done, expect)
         np.testing.assert_array_equal(s.info["truncation"], expect)
         np.testing.assert_array_equal(s.reward, 0.0)
     # Auto-reset: a new target and the vehicle back at the start, episode step back to 0.
-    assert not np.allclose(np.asarray(s.info["target"]), first_targets)
-    np.testing.assert_allclose(np.asarray(s.data.qpos[:, :3]), [[0, 0, 2.5]] * 2, atol=1e-6)
+    assert not np.any(np.all(np.isclose(np.asarray(s.info["target"]), first_targets), -1))
+    np.testing.assert_allclose(np.asarray(s.data.qpos[:, :3]), [[0, 0, 2.5]] * WRAPPED_ENVS,
+                               atol=1e-6)
     s = step(s, actions)
     np.testing.assert_array_equal(s.info["steps"], 1)
     np.testing.assert_array_equal(s.done, 0.0)
 
 
 @pytest.mark.slow
-def test_termination_is_not_truncation(calm1):
-    reset, step = wrapped(calm1, episode_length=3)  # shared with the test above
-    s = reset(jax.random.split(jax.random.PRNGKey(0), 2))
+def test_termination_is_not_truncation(windy2):
+    reset, step = wrapped(windy2, WRAPPED_LENGTH)  # shared with the test above
+    s = reset(jax.random.split(jax.random.PRNGKey(0), WRAPPED_ENVS))
     qpos = s.data.qpos.at[0, 2].set(0.15)  # env 0 below the altitude limit
-    s = step(s.replace(pipeline_state=s.data.replace(qpos=qpos)), jnp.tile(HOVER, (2, 1)))
-    np.testing.assert_array_equal(s.done, [1.0, 0.0])
+    s = step(s.replace(pipeline_state=s.data.replace(qpos=qpos)),
+             jnp.tile(HOVER, (WRAPPED_ENVS, 1)))
+    np.testing.assert_array_equal(s.done, [1.0] + [0.0] * (WRAPPED_ENVS - 1))
     np.testing.assert_array_equal(s.info["truncation"], 0.0)
     # final_obs keeps the last observation of the finished episode.
     assert float(s.info["final_obs"][0, 25]) != float(s.obs[0, 25])
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scenario", [1, 2])
+@pytest.mark.parametrize("scenario", [2])  # scenario 1's list runs through the same code
 def test_waypoints_advance_and_complete(scenario):
     j = jitted(scenario, "waypoint", False)
     wps = np.array(WAYPOINTS[scenario])
@@ -139,11 +142,12 @@ def test_waypoints_advance_and_complete(scenario):
 @pytest.mark.slow
 def test_auto_reset_is_a_full_reset_with_fresh_wind(windy2):
     """A finished env restarts exactly as `reset` with its own next key: new target, new wind."""
-    reset, step = wrapped(windy2, episode_length=2)
-    s = reset(jax.random.split(jax.random.PRNGKey(5), 3))
-    s = step(s, jnp.tile(HOVER, (3, 1)))
+    reset, step = wrapped(windy2, WRAPPED_LENGTH)
+    s = reset(jax.random.split(jax.random.PRNGKey(5), WRAPPED_ENVS))
+    for _ in range(WRAPPED_LENGTH - 1):
+        s = step(s, jnp.tile(HOVER, (WRAPPED_ENVS, 1)))
     rng_before = s.info["rng"]
-    s = step(s, jnp.tile(HOVER, (3, 1)))
+    s = step(s, jnp.tile(HOVER, (WRAPPED_ENVS, 1)))
     np.testing.assert_array_equal(s.done, 1.0)
     keys = jax.vmap(lambda k: jax.random.fold_in(jax.random.split(k)[0], 1))(rng_before)
     fresh = jax.jit(jax.vmap(windy2.env.reset))(keys)
@@ -151,4 +155,4 @@ def test_auto_reset_is_a_full_reset_with_fresh_wind(windy2):
     for key in ("target", "wind"):  # equal up to float32 rounding of another compilation
         np.testing.assert_allclose(s.info[key], fresh.info[key], rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(s.obs, fresh.obs, rtol=1e-5, atol=1e-6)
-    assert len({tuple(np.asarray(w)) for w in s.info["wind"]}) == 3
+    assert len({tuple(np.asarray(w)) for w in s.info["wind"]}) == WRAPPED_ENVS

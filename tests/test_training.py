@@ -44,12 +44,9 @@ def test_short_run_learns_to_reach_near_targets(algo, tmp_path):
     assert final["eval_success"] >= max(0.7, untrained + 0.5), rows
 
 
-@pytest.mark.parametrize("algo, net", [  # the updates of each are in test_agents too
-    ("td3", "lstm"),
+@pytest.mark.parametrize("algo, net", [  # every algorithm and both nets in the loop; the
+    ("td3", "lstm"),                      # updates of all six pairs are in test_agents
     pytest.param("sac", "mlp", marks=pytest.mark.slow),
-    pytest.param("sac", "lstm", marks=pytest.mark.slow),
-    pytest.param("ddpg", "mlp", marks=pytest.mark.slow),
-    pytest.param("td3", "mlp", marks=pytest.mark.slow),
     pytest.param("ddpg", "lstm", marks=pytest.mark.slow)])
 def test_every_algorithm_and_net_trains_without_nan(algo, net):
     cfg = dataclasses.replace(TINY, algo=algo, net=net, learning_starts=0).resolve()

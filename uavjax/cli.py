@@ -97,7 +97,7 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type,
         choices = f.metadata.get("choices")
         if hint is bool:  # --name / --no-name
             group.add_argument(flag("no_" + f.name), action="store_const", const=False,
-                               dest=f.name, help=f"{help_text} off")
+                               dest=f.name, help=f"off: {help_text}")
             kw.update(action="store_const", const=True)
         elif typing.get_origin(hint) is tuple:
             kw.update(type=finite_float, nargs=len(typing.get_args(hint)), metavar="X")

@@ -114,13 +114,12 @@ def evaluate(env, trials: int, seed: int, policy: Policy | None = None,
     """All `trials` of one approach (a trained `policy`, or BUG2 when None) in one jitted
     rollout; paths recorded for the figures."""
     if policy is None:
-        fn, init, params, approach = *bug2.make_policy(env), None, BUG2
-        step = None
+        params, approach, step = None, BUG2, None
     else:
         check_policy(policy, env, run_dir)
-        fn, init, params = evaluation.on_obs(policy.apply), policy.initial_carry, policy.params
+        params = policy.params
         approach, step = approach_of(policy.config), checkpoint.latest_step(run_dir)
-    rollout = jax.jit(evaluation.make_rollout(env, fn, init, trials, record=True))
+    rollout = _rollout(env, trials, policy)
     tic = time.time()
     stats = jax.device_get(rollout(params, trial_key(seed)))
     cfg = env.config
@@ -128,6 +127,24 @@ def evaluate(env, trials: int, seed: int, policy: Policy | None = None,
                   trials=trials, seed=seed, run_dir=None if run_dir is None else str(run_dir),
                   checkpoint_step=step, metrics=metrics(stats, env.dt, env.num_targets),
                   stats=stats, wall_s=round(time.time() - tic, 1))
+
+
+# Compiled rollouts, kept by what fixes them: an approach's trials on the same setting (other
+# seeds, other checkpoints of one shape) compile once per process.
+_ROLLOUTS: dict[tuple, Any] = {}
+
+
+def _rollout(env, trials: int, policy: Policy | None):
+    shape = None if policy is None else dataclasses.replace(
+        policy.config, seed=0, total_steps=1, eval_every=1)  # what the actor's shape is not
+    key = (env.config, trials, shape)
+    if key not in _ROLLOUTS:
+        if policy is None:
+            fn, init = bug2.make_policy(env)
+        else:
+            fn, init = evaluation.on_obs(policy.apply), policy.initial_carry
+        _ROLLOUTS[key] = jax.jit(evaluation.make_rollout(env, fn, init, trials, record=True))
+    return _ROLLOUTS[key]
 
 
 # Run discovery --------------------------------------------------------------------------
@@ -214,7 +231,7 @@ def format_result(r: Result) -> str:
         ("time, successes (s)", _pm(m["time_success"], m["time_success_std"])),
         ("waypoints reached", f"{m['waypoint_pct']:.1f} %"),
         ("mean target distance (m)", f"{m['target_distance']:.2f}"),
-        ("wall clock, compile included (s)", f"{r.wall_s}"),
+        ("wall clock (s, any compile included)", f"{r.wall_s}"),
     ]
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
