@@ -20,7 +20,11 @@ before a field was added to the state restores, the new field taking its initial
 
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
+import os
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -94,7 +98,7 @@ def save(run_dir: str | Path, step: int, state: Any, actor_params: Any,
     run_dir = Path(run_dir)
     rest, buffer = _split(state)
     try:
-        with _manager(run_dir, create=True) as mngr:
+        with _quiet_orbax(), _manager(run_dir, create=True) as mngr:
             items = dict(state=ocp.args.StandardSave(rest),
                          policy=ocp.args.StandardSave(actor_params),
                          config=ocp.args.JsonSave(config.to_json()))
@@ -104,12 +108,27 @@ def save(run_dir: str | Path, step: int, state: Any, actor_params: Any,
             mngr.wait_until_finished()
             older = [s for s in mngr.all_steps() if s != step]
     except Exception as err:
+        for tmp in (run_dir / "checkpoints").glob(f"{step}.orbax-checkpoint-tmp*"):
+            shutil.rmtree(tmp, ignore_errors=True)  # the half-written step frees its space
         last = _complete_step(run_dir)
         raise CheckpointWriteError(
             f"writing checkpoint {step} in {run_dir} failed ({_cause(err)}); the last "
             f"complete checkpoint is step {last}") from None
     for s in older:
         shutil.rmtree(run_dir / "checkpoints" / str(s) / BUFFER, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def _quiet_orbax():
+    """orbax logs a failed background write as several absl tracebacks before it raises;
+    the raised error is reported in one line instead."""
+    logger = logging.getLogger("absl")
+    level = logger.level
+    logger.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
 
 
 def _complete_step(run_dir: Path) -> int | None:
@@ -233,4 +252,7 @@ def _cause(err: BaseException) -> str:
         seen = seen.__cause__ or seen.__context__
     err = seen if isinstance(seen, OSError) else err
     text = str(err).strip().splitlines()
+    code = re.search(r"os_error_code='(\d+)'", str(err))  # tensorstore's wording of an OS error
+    if code:
+        return f"{os.strerror(int(code.group(1)))} (errno {code.group(1)})"
     return f"{type(err).__name__}: {text[0][:200] if text else ''}"

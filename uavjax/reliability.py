@@ -30,7 +30,7 @@ from uavjax import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 # A short run of the real env (scenario 2, wind on) with a checkpoint at every chunk.
-TINY = ["--total-steps", str(80 * 128), "--num-envs", "8", "--chunk-steps", "16",
+TINY = ["--total-steps", str(160 * 128), "--num-envs", "8", "--chunk-steps", "16",
         "--eval-every", "128", "--eval-episodes", "4", "--buffer-size", "4096",
         "--learning-starts", "256", "--batch-size", "32", "--mlp-hidden", "64",
         "--episode-length", "100", "--no-progress"]
@@ -90,16 +90,23 @@ def kill(kills: int, seed: int, work: Path) -> bool:
     while True:
         args = (["--resume", str(killed), "--no-progress"] if (killed / "checkpoints").is_dir()
                 else ["--run-dir", str(killed), *TINY])
+        old = _temporary(killed)  # what earlier kills left behind
+        done = seen = _steps(killed)
         proc = _train(args, env)
         started, starts = time.time(), starts + 1
         during_write = delivered < kills and delivered % 2 == 1
-        deadline = started + rng.uniform(0.15, 0.5) * span
+        # A random moment of the training (not of the compile before it): after 1 to 8 new
+        # checkpoints, plus up to one chunk's time.
+        after, delay, deadline = rng.randint(1, 8), rng.uniform(0.0, 0.3), None
         while proc.poll() is None and delivered < kills:
-            if during_write and any(p.name.count("tmp") for p in
-                                    (killed / "checkpoints").glob("*") if p.is_dir()):
+            if during_write and _temporary(killed) - old:  # orbax is writing a new step
                 break
-            if not during_write and time.time() >= deadline:
-                break
+            if not during_write:
+                seen = seen | _steps(killed)  # two are kept: count every one written
+                if deadline is None and len(seen - done) >= after:
+                    deadline = time.time() + delay
+                if deadline is not None and time.time() >= deadline:
+                    break
             time.sleep(0.005)
         if proc.poll() is None:
             proc.send_signal(signal.SIGKILL)
@@ -121,6 +128,18 @@ def kill(kills: int, seed: int, work: Path) -> bool:
           + ("resumed run == uninterrupted run (logs and every checkpoint leaf)" if not problems
              else "; ".join(problems[:5])))
     return not problems and not failures and delivered == kills
+
+
+def _steps(run_dir: Path) -> set[str]:
+    """The complete step folders of a run (checkpoints written so far)."""
+    root = run_dir / "checkpoints"
+    return {p.name for p in root.glob("*") if p.name.isdigit()} if root.is_dir() else set()
+
+
+def _temporary(run_dir: Path) -> set[str]:
+    """orbax's temporary step folders (a checkpoint being written)."""
+    root = run_dir / "checkpoints"
+    return {p.name for p in root.glob("*.orbax-checkpoint-tmp*")} if root.is_dir() else set()
 
 
 def _latest(run_dir: Path):
@@ -183,7 +202,7 @@ def soak(transitions: int, num_envs: int, steps_per_call: int) -> bool:
         return state, nonfinite.sum(), bad_qpos.sum(), done.sum()
 
     state = jax.jit(env.reset)(jax.random.split(jax.random.PRNGKey(0), num_envs))
-    calls = max(1, transitions // (num_envs * steps_per_call))
+    calls = max(1, -(-transitions // (num_envs * steps_per_call)))  # at least `transitions`
     totals = np.zeros(3, np.int64)
     rss, tic = [], time.time()
     for i in range(calls):
