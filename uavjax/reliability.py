@@ -108,6 +108,8 @@ def kill(kills: int, seed: int, work: Path) -> bool:
                 if deadline is not None and time.time() >= deadline:
                     break
             time.sleep(0.005)
+        if delivered >= kills:  # every kill delivered: this start runs to the end
+            proc.wait()
         if proc.poll() is None:
             proc.send_signal(signal.SIGKILL)
             proc.wait()
