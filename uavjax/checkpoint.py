@@ -110,7 +110,7 @@ def save(run_dir: str | Path, step: int, state: Any, actor_params: Any,
     except Exception as err:
         for tmp in (run_dir / "checkpoints").glob(f"{step}.orbax-checkpoint-tmp*"):
             shutil.rmtree(tmp, ignore_errors=True)  # the half-written step frees its space
-        last = _complete_step(run_dir)
+        last = latest_step_or_none(run_dir)
         raise CheckpointWriteError(
             f"writing checkpoint {step} in {run_dir} failed ({_cause(err)}); the last "
             f"complete checkpoint is step {last}") from None
@@ -131,7 +131,8 @@ def _quiet_orbax():
         logger.setLevel(level)
 
 
-def _complete_step(run_dir: Path) -> int | None:
+def latest_step_or_none(run_dir: str | Path) -> int | None:
+    """`latest_step`, or None where the checkpoints cannot even be listed (for messages)."""
     try:
         return latest_step(run_dir)
     except Exception:  # noqa: BLE001 (only for the error message)

@@ -26,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from uavjax import cli
+from uavjax import checkpoint, cli
 
 ROOT = Path(__file__).resolve().parents[1]
 # A short run of the real env (scenario 2, wind on) with a checkpoint at every chunk.
@@ -116,7 +116,7 @@ def kill(kills: int, seed: int, work: Path) -> bool:
             delivered += 1
             where = "during a checkpoint write" if during_write else "at a random moment"
             print(f"kill {delivered}: SIGKILL {where}, {time.time() - started:.1f} s after "
-                  f"start {starts}; latest checkpoint {_latest(killed)}", flush=True)
+                  f"start {starts}; latest checkpoint {checkpoint.latest_step_or_none(killed)}", flush=True)
             continue
         if proc.returncode != 0:
             failures.append(proc.stderr.read().strip().splitlines()[-1:])
@@ -144,15 +144,6 @@ def _temporary(run_dir: Path) -> set[str]:
     return {p.name for p in root.glob("*.orbax-checkpoint-tmp*")} if root.is_dir() else set()
 
 
-def _latest(run_dir: Path):
-    from uavjax import checkpoint
-
-    try:
-        return checkpoint.latest_step(run_dir)
-    except Exception as err:  # noqa: BLE001 (reported)
-        return f"unreadable ({type(err).__name__})"
-
-
 def disk(work: Path, size_kb: int) -> bool:
     mount = work / "small_disk"
     mount.mkdir(parents=True, exist_ok=True)
@@ -166,7 +157,7 @@ def disk(work: Path, size_kb: int) -> bool:
         env = dict(os.environ, UAVJAX_JAX_CACHE=str(work / "jax_cache"))
         proc = _train(["--run-dir", str(run_dir), *TINY], env)
         err = proc.communicate()[1].strip().splitlines()
-        last = _latest(run_dir)
+        last = checkpoint.latest_step_or_none(run_dir)
         print(f"train.py on a {size_kb} kB tmpfs: exit code {proc.returncode}; stderr: "
               f"{err[-3:]}")
         copy = work / "after_full_disk"
