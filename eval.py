@@ -9,9 +9,11 @@ seeded targets and wind (--seed picks the set). One evaluation prints its table 
 <stem>.json (summary), <stem>.csv (one row per trial) and <stem>.png (the trajectories) to
 --out (default: the run's eval/ folder, or runs/3DBUG2/ for BUG2). --paper runs the whole
 sweep, 2 scenarios x 2 tasks x 5 approaches (an agent per scenario, flown on both tasks, as
-in the paper), with the run of each (approach, scenario) given by --run-dir or found under
---runs (the one trained longest), and writes tables.md (the paper's Tables 1 and 2, ours
-beside theirs), results.json, trials/*.csv and one trajectory figure per setting to --out
+in the paper), with the runs of each (approach, scenario) given by --run-dir or found under
+--runs (to any depth: the seed<S>/ runs of `train.py --seeds` or `--paper`; per training
+seed the run trained longest), and writes tables.md (the paper's Tables 1 and 2, ours
+beside theirs: the mean over the training seeds with a 95 % interval), results.json (the
+cells and every run's figures), trials/*.csv and one trajectory figure per setting to --out
 (default runs/paper; `--out docs/paper` publishes them in the repository). Existing results
 are never replaced without --overwrite.
 """
@@ -139,25 +141,26 @@ def paper(prog: str, args, env_fields: dict) -> int:
     out = args.out or PAPER_OUT
     cli.check_new_output(prog, out, "output folder", args.overwrite)
     runs = protocol.find_runs(runs_root) if runs_root.is_dir() else {}
-    given: dict[tuple[str, int], Path] = {}
+    given: dict[tuple[str, int], dict[int, Path]] = {}
     for run_dir in args.run_dir:
         try:
             cfg = checkpoint.read_config(run_dir)
         except checkpoint.CheckpointError as err:
             cli.fail(prog, str(err))
-        key = (approach_of(cfg), cfg.env.scenario)
-        if key in given:
-            cli.fail(prog, f"two runs for {key[0]} in scenario {key[1]}: {given[key]} and "
-                           f"{run_dir}")
-        given[key] = run_dir
-    runs.update(given)
+        seeds = given.setdefault((approach_of(cfg), cfg.env.scenario), {})
+        if cfg.seed in seeds:
+            cli.fail(prog, f"two runs of seed {cfg.seed} for {approach_of(cfg)} in scenario "
+                           f"{cfg.env.scenario}: {seeds[cfg.seed]} and {run_dir}")
+        seeds[cfg.seed] = run_dir
+    runs.update({key: [seeds[s] for s in sorted(seeds)] for key, seeds in given.items()})
     policies = {}
-    for (approach, scenario), run_dir in sorted(runs.items()):
+    for (approach, scenario), run_dirs in sorted(runs.items()):
         if scenario in args.scenarios:
-            policies[(approach, scenario)] = _load(prog, run_dir)
-            print(f"{approach:9s} scenario {scenario}: {run_dir} (checkpoint step "
-                  f"{checkpoint.latest_step(run_dir)})")
-    results: dict[tuple[int, str, str], protocol.Result | None] = {}
+            policies[(approach, scenario)] = [_load(prog, d) for d in run_dirs]
+            for d in run_dirs:
+                print(f"{approach:9s} scenario {scenario}: {d} (checkpoint step "
+                      f"{checkpoint.latest_step(d)})")
+    results: dict[tuple[int, str, str], protocol.Cell | None] = {}
     for task in args.tasks:
         for scenario in args.scenarios:
             env = cli.make_env(prog, env_fields | {"scenario": scenario, "task": task})
@@ -168,21 +171,29 @@ def paper(prog: str, args, env_fields: dict) -> int:
                     print(f"scenario {scenario} {task:8s} {approach:9s}: no run found, skipped")
                     results[(scenario, task, approach)] = None
                     continue
-                r = _evaluate(prog, env, args, policies.get(key), runs.get(key))
-                results[(scenario, task, approach)] = r
-                m = r.metrics
-                print(f"scenario {scenario} {task:8s} {approach:9s}: success "
-                      f"{100 * m['success']:3.0f} %, waypoints {m['waypoint_pct']:5.1f} %, "
-                      f"time {m['time_all']:6.1f} s, {m['n_collision']} collisions, "
-                      f"{m['n_timeout']} time-outs ({r.wall_s} s)", flush=True)
-                protocol.write_trials(
-                    r, out / "trials" / f"{approach}-s{scenario}-{task}.csv", env.dt)
-                panels.append((f"{approach}: {100 * m['success']:.0f} % success", r.stats))
+                pairs = (zip(policies[key], runs[key]) if approach != protocol.BUG2
+                         else [(None, None)])
+                cell = protocol.Cell([_evaluate(prog, env, args, p, d) for p, d in pairs])
+                results[(scenario, task, approach)] = cell
+                for r in cell.results:
+                    m = r.metrics
+                    seed = "" if r.train_seed is None else f" seed {r.train_seed}"
+                    print(f"scenario {scenario} {task:8s} {approach:9s}{seed}: success "
+                          f"{100 * m['success']:3.0f} %, waypoints {m['waypoint_pct']:5.1f} %, "
+                          f"time {m['time_all']:6.1f} s, {m['n_collision']} collisions, "
+                          f"{m['n_timeout']} time-outs ({r.wall_s} s)", flush=True)
+                    name = f"{approach}-s{scenario}-{task}" + (
+                        "" if r.train_seed is None else f"-seed{r.train_seed}")
+                    protocol.write_trials(r, out / "trials" / f"{name}.csv", env.dt)
+                r = cell.first
+                seed = "" if r.train_seed is None else f" (seed {r.train_seed})"
+                panels.append((f"{approach}{seed}: {100 * r.metrics['success']:.0f} % success",
+                               r.stats))
             if panels and not args.no_figure:
                 plot.plot_trajectories(panels, env.config,
                                        out / f"trajectories-s{scenario}-{task}.png")
-    done = [r for r in results.values() if r is not None]
-    protocol.write_json(done, out / "results.json")
+    cells = [c for c in results.values() if c is not None]
+    protocol.write_json([r for c in cells for r in c.results], out / "results.json", cells)
     tables = protocol.markdown_tables(results)
     wind = env_fields.get("wind", True)
     (out / "tables.md").write_text(

@@ -5,6 +5,13 @@ Approaches: --algo td3 (3DDC-D, LSTM actor), --algo sac (3DDC-S, LSTM actor),
 name. Every field of the config tree (uavjax.agents.config.TrainConfig and its EnvConfig)
 is an option. Writes RUN_DIR/{config.json, progress.csv, episodes.csv, tb/, checkpoints/};
 --resume RUN_DIR continues a run from its last checkpoint.
+
+--seeds 0,1,2 trains one independent agent per seed in one process (vmapped), each into
+its own run directory RUN_DIR/seed<S>/; --resume RUN_DIR resumes all of them.
+--paper trains every learned approach of the paper in both scenarios (navigation, wind on,
+each with its budget of uavjax.agents.config.PAPER_BUDGETS) into
+RUN_DIR/<approach>-s<scenario>/seed<S>/ (default runs/paper-train), skipping the seeds that
+finished and resuming those that did not; `python eval.py --paper` then finds them.
 """
 
 from __future__ import annotations
@@ -32,6 +39,10 @@ def _parser() -> tuple[cli.Parser, list[str]]:
                         help="where logs and checkpoints go (default runs/<algo>-<net>-...)")
     parser.add_argument("--resume", default=None, metavar="RUN_DIR", type=Path,
                         help="continue this run from its last checkpoint")
+    parser.add_argument("--seeds", type=cli.seed_list, default=None, metavar="S,S,...",
+                        help="train one agent per seed in one process, into RUN_DIR/seed<S>/")
+    parser.add_argument("--paper", action="store_true",
+                        help="the paper's training sweep: every approach, both scenarios")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     names = cli.add_config_arguments(parser, TrainConfig, title="training options")
     return parser, names
@@ -42,23 +53,33 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     prog = parser.prog
 
-    from uavjax import checkpoint
+    from uavjax import checkpoint, training
     from uavjax.agents.config import APPROACHES, TrainConfig
     from uavjax.configtree import diff
 
     given = cli.given_options(args, names)
+    if args.seeds is not None and "seed" in given:
+        cli.fail(prog, "--seed and --seeds: give one or the other")
+    if args.paper:
+        return _paper(prog, args, given)
     if args.approach:
         if "algo" in given or "net" in given:
             cli.fail(prog, "--approach sets --algo and --net; give one or the other")
         given |= APPROACHES[args.approach]
+    seeds = args.seeds
     try:
         if args.resume:
             if args.run_dir:
                 cli.fail(prog, "--resume RUN_DIR names the run; drop --run-dir")
+            if seeds is not None:
+                cli.fail(prog, "--resume continues the run's own seeds; drop --seeds")
             run_dir = args.resume
             if not run_dir.is_dir():
                 cli.fail(prog, f"run directory not found: {run_dir}")
-            saved = checkpoint.read_config(run_dir)
+            group = training.group_seeds(run_dir)
+            seeds = group if group and checkpoint.latest_step(run_dir) is None else None
+            saved = checkpoint.read_config(training.seed_dir(run_dir, seeds[0]) if seeds
+                                           else run_dir)
             wanted = cli.build_config(TrainConfig, given, base=saved).resolve()
             for name, old, new in diff(saved, wanted):
                 if name not in _RESUMABLE:
@@ -68,27 +89,38 @@ def main(argv: list[str] | None = None) -> int:
             config = wanted
         else:
             config = cli.build_config(TrainConfig, given).resolve()
-            run_dir = args.run_dir or _default_run_dir(config)
+            run_dir = args.run_dir or _default_run_dir(config, seeds)
     except checkpoint.CheckpointError as err:
         cli.fail(prog, str(err))
     except (ValueError, TypeError) as err:  # the config's own one-line checks
         cli.fail(prog, str(err))
     cli.check_writable_dir(prog, run_dir, "run directory")
+    return _train(prog, config, run_dir, seeds, bool(args.resume), not args.no_progress)
 
+
+def _train(prog: str, config, run_dir: Path, seeds: list[int] | None, resume: bool,
+           progress: bool) -> int:
+    """One run (or a group of seeds) to its end; the exit code."""
     import absl.logging
 
-    from uavjax import training
+    from uavjax import checkpoint, training
 
     absl.logging.set_verbosity(absl.logging.ERROR)  # orbax's warnings are not one-liners
     cli.enable_compilation_cache()
     env = config.env
+    who = f"seeds {','.join(map(str, seeds))}" if seeds else f"seed {config.seed}"
     print(f"train.py: {config.algo} ({config.net}), scenario {env.scenario}, {env.task}, "
           f"{'wind' if env.wind else 'no wind'}, {config.num_envs} envs, "
-          f"{config.total_steps:,} steps -> {run_dir}", flush=True)
+          f"{config.total_steps:,} steps, {who} -> {run_dir}", flush=True)
     start = time.time()
     try:
-        result = training.train(config, run_dir, resume=bool(args.resume),
-                                progress=not args.no_progress)
+        if seeds:
+            results = training.train_group(config, seeds, run_dir, resume=resume,
+                                           progress=progress)
+            dirs = [training.seed_dir(run_dir, s) for s in seeds]
+        else:
+            results = [training.train(config, run_dir, resume=resume, progress=progress)]
+            dirs = [run_dir]
     except checkpoint.CheckpointError as err:
         cli.fail(prog, str(err))
     except (training.NonFiniteError, checkpoint.CheckpointWriteError) as err:
@@ -98,16 +130,62 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\n{prog}: interrupted; continue with: python train.py --resume {run_dir}",
               file=sys.stderr)
         return 130
-    print(f"train.py: done in {time.time() - start:.0f} s: step {int(result['step']):,}, eval "
-          f"success {result['eval_success']:.2f}, collision {result['eval_collision']:.2f}, "
-          f"time-out {result['eval_timeout']:.2f}; policy: uavjax.load_policy('{run_dir}')")
+    for result, path in zip(results, dirs):
+        print(f"train.py: done in {time.time() - start:.0f} s: step {int(result['step']):,}, "
+              f"eval success {result['eval_success']:.2f}, collision "
+              f"{result['eval_collision']:.2f}, time-out {result['eval_timeout']:.2f}; "
+              f"policy: uavjax.load_policy('{path}')")
     return 0
 
 
-def _default_run_dir(config) -> Path:
+# Options that --paper sets itself.
+_PAPER_SETS = {"algo", "net", "total_steps", "env.scenario", "env.task", "env.wind"}
+
+
+def _paper(prog: str, args, given: dict) -> int:
+    """The paper's sweep, one group of seeds per approach and scenario; the exit code."""
+    from uavjax import checkpoint, training
+    from uavjax.agents.config import APPROACHES, PAPER_BUDGETS, TrainConfig
+
+    if args.approach or args.resume:
+        cli.fail(prog, "--paper trains every approach: drop --approach / --resume")
+    fixed = sorted(set(given) & _PAPER_SETS)
+    if fixed:
+        cli.fail(prog, f"--paper sets {', '.join(fixed)} itself (PAPER_BUDGETS)")
+    seeds = args.seeds if args.seeds is not None else [given.pop("seed", 0)]
+    root = args.run_dir or Path("runs") / "paper-train"
+    cli.check_writable_dir(prog, root, "run directory")
+    plan = []
+    try:
+        for (approach, scenario), budget in PAPER_BUDGETS.items():
+            preset = APPROACHES[approach] | {"total_steps": budget, "env.scenario": scenario}
+            config = cli.build_config(TrainConfig, given | preset).resolve()
+            group_dir = root / f"{approach}-s{scenario}"
+            todo = {"done": [], "resume": [], "new": []}
+            for s in seeds:
+                step = checkpoint.latest_step(training.seed_dir(group_dir, s))
+                todo["new" if step is None else "done" if step >= budget else "resume"].append(s)
+            plan.append((approach, scenario, config, group_dir, todo))
+    except (ValueError, TypeError, checkpoint.CheckpointError) as err:
+        cli.fail(prog, str(err))
+    for approach, scenario, config, group_dir, todo in plan:
+        print(f"train.py --paper: {approach} scenario {scenario}, {config.total_steps:,} "
+              f"steps: " + ", ".join(f"{k} {v}" for k, v in todo.items() if v))
+    for approach, scenario, config, group_dir, todo in plan:
+        for key, resume in (("resume", True), ("new", False)):
+            if todo[key]:
+                code = _train(prog, config, group_dir, todo[key], resume,
+                              not args.no_progress)
+                if code:
+                    return code
+    return 0
+
+
+def _default_run_dir(config, seeds: list[int] | None) -> Path:
     stamp = time.strftime("%Y%m%d-%H%M%S")
+    who = f"seeds{'-'.join(map(str, seeds))}" if seeds else f"seed{config.seed}"
     return Path(f"runs/{config.algo}-{config.net}-s{config.env.scenario}-{config.env.task}-"
-                f"seed{config.seed}-{stamp}")
+                f"{who}-{stamp}")
 
 
 if __name__ == "__main__":

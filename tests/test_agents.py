@@ -10,7 +10,7 @@ import pytest
 
 import uavjax.envs as envs
 from uavjax.agents.config import TrainConfig
-from uavjax.agents.learner import make_agent
+from uavjax.agents.learner import make_agent, nstep_targets
 from uavjax.agents.replay import Transition, make_buffer, unroll
 from uavjax.envs import observation
 
@@ -141,13 +141,49 @@ def test_terminal_steps_do_not_bootstrap_truncated_ones_do(algo):
 
     @jax.jit
     def loss(seq):
-        train = jax.tree.map(lambda x: x[:, 2:], seq)
-        return agent._critic_loss(params.critic, params, seq, train, key)[0]
+        return agent._critic_loss(params.critic, params, seq, key)[0]
 
     for terminal, bootstraps in ((1.0, False), (0.0, True)):
         seq = sequences(jax.random.PRNGKey(6), 4, 6, terminal=jnp.full((4, 6), terminal))
         moved = seq.replace(next_obs=seq.next_obs + 3.0)
         assert (abs(float(loss(seq)) - float(loss(moved))) > 1e-6) == bootstraps
+
+
+def test_nstep_targets_by_hand():
+    """Burn-in 1, L = 5, n = 3; step 3 terminates, step 4 is truncated (step 5 starts a new
+    episode). Hand-computed: the rewards up to the window's end or the episode's, and the
+    bootstrap's discount and position (an index into the steps after the burn-in)."""
+    g = 0.9
+    seq = Transition(obs=None, action=None, next_obs=None, carry=None,
+                     reward=jnp.array([[10.0, 1, 2, 3, 4, 5, 6, 7]]),
+                     terminal=jnp.array([[0.0, 0, 0, 1, 0, 0, 0, 0]]),
+                     first=jnp.array([[1.0, 0, 0, 0, 0, 1, 0, 0]]))
+    ret, discount, offset = nstep_targets(seq, burn_in=1, seq_len=5, n=3, gamma=g)
+    np.testing.assert_allclose(ret[0], [1 + 2 * g + 3 * g * g, 2 + 3 * g, 3, 4,
+                                        5 + 6 * g + 7 * g * g], rtol=1e-6)
+    np.testing.assert_allclose(discount[0], [0, 0, 0, g, g ** 3], rtol=1e-6)
+    assert offset[0].tolist()[3:] == [3, 6]  # (the terminal ones bootstrap from nothing)
+    one = nstep_targets(seq, burn_in=1, seq_len=5, n=1, gamma=g)  # the one-step target
+    np.testing.assert_allclose(one[0][0], [1, 2, 3, 4, 5])
+    np.testing.assert_allclose(one[1][0], [g, g, 0, g, g], rtol=1e-6)
+    assert one[2][0].tolist() == [0, 1, 2, 3, 4]
+
+
+@pytest.mark.parametrize("net", ["lstm", "mlp"])
+def test_nstep_critic_bootstraps_only_from_the_windows_last_observation(net):
+    agent = agent_for("td3", net, seq_len=4 if net == "lstm" else 1, burn_in=None, n_step=3)
+    cfg = agent.config
+    params, _ = jax.jit(agent.init)(jax.random.PRNGKey(0))
+    loss = jax.jit(lambda seq: agent._critic_loss(params.critic, params, seq,
+                                                  jax.random.PRNGKey(5))[0])
+    seq = sequences(jax.random.PRNGKey(6), 4, cfg.sample_length,
+                    carry=None if net == "lstm" else ())
+    assert seq.reward.shape[1] == cfg.burn_in + cfg.seq_len + 2
+    moved = lambda a, b: seq.replace(next_obs=seq.next_obs.at[:, a:b].add(3.0))  # noqa: E731
+    # No episode ends in the window: step i bootstraps from next_obs[i + 2] only.
+    after_window = cfg.burn_in + 2
+    assert float(loss(moved(cfg.burn_in, after_window))) == float(loss(seq))
+    assert float(loss(moved(after_window, None))) != float(loss(seq))
 
 
 @pytest.mark.parametrize("algo, net", [  # one per algorithm in the fast tier
@@ -198,6 +234,7 @@ def test_updates_stay_finite_and_fit_the_critic(algo, net):
     (dict(num_envs=64, buffer_size=256), "holds fewer than"),
     (dict(gamma=1.0), "gamma must be in"),
     (dict(total_steps=0), "total_steps must be a positive integer"),
+    (dict(n_step=0), "n_step must be a positive integer"),
 ])
 def test_config_rejects_bad_values(kw, message):
     with pytest.raises(ValueError, match=message):

@@ -3,6 +3,7 @@ real subprocesses, so no traceback hides behind `main`); options come from the c
 tree; train.py end to end (slow)."""
 
 import csv
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -51,6 +52,11 @@ def one_line_exit_2(main, args, capsys) -> str:
     (["--batch-size", "100"], "must be a multiple of seq_len"),
     (["--resume", "no/such/run"], "run directory not found"),
     (["--run-dir", "README.md/run"], "README.md is a file, not a folder"),
+    (["--seeds", "0,x"], "expected seeds as 0,1,2"),
+    (["--seeds", "1,1"], "expected distinct non-negative seeds"),
+    (["--seeds", "0,1", "--seed", "3"], "--seed and --seeds: give one or the other"),
+    (["--paper", "--algo", "td3"], "--paper sets algo itself"),
+    (["--paper", "--approach", "3DDC-D"], "--paper trains every approach"),
 ])
 def test_train_bad_input_is_one_line_and_exit_2(args, message, capsys):
     assert message in one_line_exit_2(train_py.main, args, capsys)
@@ -166,6 +172,55 @@ def test_train_runs_resumes_and_refuses_a_mismatched_resume(tmp_path, capsys):
                                           capsys)
     assert "already holds a run" in one_line_exit_2(
         train_py.main, [*options, "--run-dir", str(run_dir)], capsys)
+
+
+def test_train_seeds_trains_a_group_and_resume_continues_it(tmp_path, capsys, monkeypatch):
+    """`--seeds` through train.py (in the stub env, TINY's sizes): one run directory per
+    seed, and `--resume GROUP` continues every seed; `--seeds` with it is refused."""
+    from stub_env import TINY, StubEnv
+    from uavjax import training
+
+    real = training.train_group
+    monkeypatch.setattr(training, "train_group", lambda cfg, *a, **kw: real(
+        cfg, *a, env=StubEnv(cfg.env), **kw))
+    group = tmp_path / "group"
+    short = dataclasses.replace(TINY, total_steps=2 * 16 * 8)
+    assert train_py.main([*as_options(short), "--seeds", "4,2", "--run-dir", str(group),
+                          "--no-progress"]) == 0
+    assert "seeds 4,2 ->" in capsys.readouterr().out
+    assert training.group_seeds(group) == [2, 4]
+    assert train_py.main(["--resume", str(group), "--total-steps", str(TINY.total_steps),
+                          "--no-progress"]) == 0
+    for s in (2, 4):
+        assert checkpoint.latest_step(group / f"seed{s}") == TINY.total_steps
+        assert checkpoint.read_config(group / f"seed{s}").seed == s
+    assert "drop --seeds" in one_line_exit_2(
+        train_py.main, ["--resume", str(group), "--seeds", "2,4"], capsys)
+
+
+def test_train_paper_skips_finished_seeds_and_resumes_unfinished_ones(tmp_path, capsys,
+                                                                      monkeypatch):
+    from uavjax.agents.config import PAPER_BUDGETS
+
+    root = tmp_path / "sweep"
+    # seed 0 of 3DDC-D scenario 2 finished, seed 1 stopped half-way, seed 2 never started.
+    steps = {("3DDC-D-s2", "seed0"): PAPER_BUDGETS[("3DDC-D", 2)],
+             ("3DDC-D-s2", "seed1"): 100_000}
+    monkeypatch.setattr(checkpoint, "latest_step",
+                        lambda d: steps.get((Path(d).parent.name, Path(d).name)))
+    calls = []
+    monkeypatch.setattr(train_py, "_train", lambda prog, cfg, group_dir, seeds, resume, _: (
+        calls.append((group_dir.name, cfg.algo, cfg.net, cfg.env.scenario, cfg.total_steps,
+                      tuple(seeds), resume, cfg.num_envs)) or 0))
+    assert train_py.main(["--paper", "--seeds", "0,1,2", "--run-dir", str(root),
+                          "--num-envs", "32"]) == 0
+    assert len(calls) == len(PAPER_BUDGETS) + 1
+    dc = [c for c in calls if c[0] == "3DDC-D-s2"]
+    assert dc == [("3DDC-D-s2", "td3", "lstm", 2, 2_000_000, (1,), True, 32),
+                  ("3DDC-D-s2", "td3", "lstm", 2, 2_000_000, (2,), False, 32)]
+    assert ("3DNDRL-S-s1", "sac", "mlp", 1, 600_000, (0, 1, 2), False, 32) in calls
+    assert "3DDC-D scenario 2, 2,000,000 steps: done [0], resume [1], new [2]" in \
+        capsys.readouterr().out
 
 
 def test_resume_of_a_corrupt_run_is_one_line(tmp_path, capsys):

@@ -79,8 +79,9 @@ def test_run_discovery_takes_the_papers_env_and_the_longest_run(tmp_path):
     fake_run(runs / "s2", step=800, env={"scenario": 2}, algo="sac")
     (runs / "junk").mkdir()
     (runs / "junk" / "config.json").write_text("{}")  # no checkpoint: ignored
-    assert protocol.find_runs(runs) == {("3DDC-D", 1): runs / "long",
-                                        ("3DDC-S", 2): runs / "s2"}
+    fake_run(runs / "group" / "seed1", step=800, seed=1)  # a group's run, another seed
+    assert protocol.find_runs(runs) == {("3DDC-D", 1): [runs / "long", runs / "group" / "seed1"],
+                                        ("3DDC-S", 2): [runs / "s2"]}
 
 
 @pytest.mark.slow
@@ -132,11 +133,15 @@ def test_paper_sweep_writes_tables_beside_the_papers_numbers(tmp_path, capsys, m
     assert list(rows) == list(protocol.ORDER)
     assert "not trained" in rows["3DDC-S"] and "not trained" in rows["3DNDRL-D"]
     bug2_row = rows["3DBUG2"].split(" | ")
-    assert bug2_row[2:5] == ["100 %", "100 %", "ties"] and "21.92 ± 1.34" in rows["3DBUG2"]
+    assert bug2_row[2:6] == ["1", "100 [100, 100]", "100 %", "ties"]
+    assert "21.92 ± 1.34" in rows["3DBUG2"]
     assert "`long` (3200)" in rows["3DDC-D"]
     results = json.loads((out / "results.json").read_text())
-    assert [r["approach"] for r in results] == ["3DDC-D", "3DBUG2"]
+    assert [r["approach"] for r in results["runs"]] == ["3DDC-D", "3DBUG2"]
+    assert [(c["approach"], c["seeds"]) for c in results["cells"]] == [("3DDC-D", 1),
+                                                                       ("3DBUG2", 1)]
     assert (out / "trials" / "3DBUG2-s1-nav.csv").is_file()
+    assert (out / "trials" / "3DDC-D-s1-nav-seed0.csv").is_file()
     assert (out / "trajectories-s1-nav.png").is_file()
     assert "no run found, skipped" in capsys.readouterr().out
     # A second sweep into the same folder is refused (nothing overwritten) unless asked.
@@ -151,11 +156,41 @@ def test_waypoint_verdicts_compare_success_and_waypoints():
         steps=np.full(4, 400), ret=np.zeros(4), waypoints=np.full(4, 5.0),
         distance=np.ones(4), nonfinite=np.zeros(4), target=np.zeros((4, 3)))
     r = protocol.Result("3DDC-D", 2, "waypoint", True, 4, 0, "runs/x", 10, protocol.metrics(
-        stats, 0.2, 5), stats, 1.0)
-    table = protocol.markdown_tables({(2, "waypoint", "3DDC-D"): r})
+        stats, 0.2, 5), stats, 1.0, 0.2, 5, train_seed=0)
+    table = protocol.markdown_tables({(2, "waypoint", "3DDC-D"): protocol.Cell([r])})
     row = [line for line in table.splitlines() if line.startswith("| 2 | 3DDC-D")][0]
-    assert "| 100 % | 41 % | beats / beats | 80.00 ± 0.00 | 85.88 ± 67.88 |" in row
-    assert "| 100.0 % | 51.632 % |" in row
+    assert ("| 1 | 100 [100, 100] | 41 % | beats / beats | 80.00 [80.00, 80.00] | 85.88 ± "
+            "67.88 |") in row
+    assert "| 100.0 [100.0, 100.0] | 51.632 % |" in row
+
+
+def test_bootstrap_interval_on_constructed_data():
+    """Known mean and coverage: seeds whose true success differs (0.6-0.9) and 50 trials
+    each; over 200 synthetic experiments of 10 seeds the 95 % interval holds the true mean
+    of the seed population in about 95 % of them (the percentile bootstrap runs a little
+    short with few seeds)."""
+    # No spread at all: the interval is the value itself.
+    assert protocol.bootstrap_interval([np.ones(100)] * 3) == (1.0, 1.0, 1.0)
+    mean, low, high = protocol.bootstrap_interval([np.r_[np.ones(50), np.zeros(50)]])
+    assert mean == 0.5 and 0.38 < low < 0.42 and 0.58 < high < 0.62  # binomial: +-0.098
+    rng = np.random.default_rng(1)
+    hits = []
+    for i in range(200):
+        p = rng.uniform(0.6, 0.9, 10)  # the seeds' true success rates, population mean 0.75
+        seeds = [(rng.random(50) < q).astype(float) for q in p]
+        _, low, high = protocol.bootstrap_interval(seeds, resamples=1000, seed=i)
+        hits.append(low <= 0.75 <= high)
+    assert 0.88 <= np.mean(hits) <= 0.99, np.mean(hits)
+    # More seeds, a narrower interval.
+    few = protocol.bootstrap_interval([np.full(10, q) for q in (0.6, 0.9)])
+    many = protocol.bootstrap_interval([np.full(10, q) for q in (0.6, 0.9) * 8])
+    assert many[2] - many[1] < few[2] - few[1]
+
+
+def test_verdicts_use_the_interval():
+    assert protocol._verdict(70, 80, 63) == "beats"
+    assert protocol._verdict(55, 70, 63) == "ties"
+    assert protocol._verdict(40, 60, 63) == "misses"
 
 
 @pytest.mark.parametrize("make, args, message", [

@@ -55,10 +55,11 @@ def test_every_algorithm_and_net_trains_without_nan(algo, net):
     learned = 0
     for _ in range(3):
         ts, out = trainer.chunk(ts)
-        assert bool(out["finite"]) and float(out["learned"]) > 0
+        assert out["finite"].tolist() == [True] and float(out["learned"]) > 0
         learned += int(out["learned"])
         for key in training.LOSSES:
-            assert np.isfinite(out[key])
+            assert out[key].shape == (1,) and np.isfinite(out[key][0])
+    ts = training.seed_state(ts, 0)
     # Learning starts once the buffer holds a whole sequence (burn-in + L steps).
     assert learned == 3 * cfg.chunk_steps - cfg.sample_length + 1
     assert int(ts.updates) == learned * cfg.updates_per_step
@@ -100,7 +101,7 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path, monkeypatch):
     assert checkpoint.latest_step(killed) == checkpoint.latest_step(whole) == TINY.total_steps
     for name in ("progress.csv", "episodes.csv"):
         assert read_rows(killed / name) == read_rows(whole / name)
-    template = training.make_trainer(TINY.resolve(), StubEnv()).init()
+    template = training.seed_state(training.make_trainer(TINY.resolve(), StubEnv()).init(), 0)
     _, a = checkpoint.restore_state(whole, template)
     _, b = checkpoint.restore_state(killed, template)
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
@@ -130,7 +131,7 @@ def test_checkpoint_round_trip_and_load_policy(tmp_path):
     cfg = dataclasses.replace(TINY, total_steps=2 * 16 * 8)
     train(cfg, tmp_path)
     trainer = training.make_trainer(cfg.resolve(), StubEnv())
-    step, state = checkpoint.restore_state(tmp_path, trainer.init())
+    step, state = checkpoint.restore_state(tmp_path, training.seed_state(trainer.init(), 0))
     assert step == cfg.total_steps and int(state.env_steps) * cfg.num_envs == step
 
     policy = uavjax.load_policy(tmp_path)
@@ -188,8 +189,8 @@ def test_non_finite_training_stops_with_a_clear_error(tmp_path, monkeypatch):
         return ts.replace(params=ts.params.replace(critic=critic))
 
     monkeypatch.setattr(training.Trainer, "init", poisoned)
-    with pytest.raises(training.NonFiniteError, match="non-finite loss or parameters in the "
-                                                      "chunk ending at step 128"):
+    with pytest.raises(training.NonFiniteError, match=r"non-finite loss or parameters \(seed 0\) "
+                                                      "in the chunk ending at step 128"):
         train(TINY, tmp_path)
     assert checkpoint.latest_step(tmp_path) is None  # nothing non-finite was saved
 

@@ -6,7 +6,12 @@ the low-level controller and drag on top of it, and the 20-beam lidar scan.
 
 `learner` times the jitted training chunk of each approach at the training defaults
 (`TrainConfig`): transitions/s and gradient updates/s while training, and the same chunk
-with no updates (acting + env + replay insert) to split the cost.
+with no updates (acting + env + replay insert) to split the cost; then the FLOPs of one
+update (XLA's cost analysis) and the learner's GFLOP/s as a fraction of this machine's fp32
+matmul peak (measured here, at one update's matmul shape and at a large one).
+
+`seeds` times the training chunk of one approach with 1, 2, 4 seeds on the seed axis
+(`train.py --seeds`) against the same seeds trained one after another.
 """
 
 from __future__ import annotations
@@ -126,6 +131,73 @@ def bench_learner(algo: str, net: str, num_envs: int, updates_per_step: int,
     }
 
 
+def matmul_peak(n: int, k: int, m: int, repeats: int = 20) -> float:
+    """fp32 GFLOP/s of an (n x k) @ (k x m) matmul, jitted."""
+    import jax
+    import jax.numpy as jnp
+
+    a = jax.random.normal(jax.random.PRNGKey(0), (n, k))
+    b = jax.random.normal(jax.random.PRNGKey(1), (k, m))
+    f = jax.jit(lambda a, b: a @ b)
+    return 2 * n * k * m / _timed(f, a, b, repeats=repeats) / 1e9
+
+
+def update_flops(algo: str, net: str) -> float:
+    """FLOPs of one gradient update at the defaults (XLA's count): a critic step, and an
+    actor + target step every `policy_delay` of them (TD3; every one for SAC and DDPG)."""
+    import jax
+
+    from uavjax.agents.config import TrainConfig
+    from uavjax.agents.learner import make_agent
+    from uavjax.agents.replay import Transition
+
+    cfg = TrainConfig(algo=algo, net=net).resolve()
+    agent = make_agent(cfg)
+    params, opt = jax.jit(agent.init)(jax.random.PRNGKey(0))
+    b, t = cfg.batch_size // cfg.seq_len, cfg.sample_length
+    z = lambda *shape: jax.numpy.zeros((b, t) + shape)  # noqa: E731
+    seq = Transition(obs=z(agent.obs_size), action=z(3), reward=z(), terminal=z(),
+                     next_obs=z(agent.obs_size), first=z(),
+                     carry=agent.initial_carry((b, t)))
+    key = jax.random.PRNGKey(1)
+
+    def flops(fn):
+        cost = jax.jit(fn).lower(params, opt, seq, key).compile().cost_analysis()
+        return float((cost[0] if isinstance(cost, list) else cost)["flops"])
+
+    delay = cfg.policy_delay if algo == "td3" else 1
+    return flops(agent.critic_step) + flops(agent.actor_step) / delay
+
+
+def bench_seeds(approach: str, seeds: list[int], chunks: int) -> list[dict]:
+    """Transitions/s and updates/s of a chunk with S seeds on the seed axis, for each S."""
+    import jax
+
+    from uavjax import training
+    from uavjax.agents.config import approach_config
+
+    cfg = approach_config(approach, learning_starts=0).resolve()
+    trainer = training.make_trainer(cfg)
+    rows = []
+    for n in seeds:
+        ts = trainer.init(list(range(n)))
+        for _ in range(2):  # compile, then fill the buffer past one sequence
+            ts, _ = trainer.chunk(ts)
+        jax.block_until_ready(ts)
+        start = time.perf_counter()
+        for _ in range(chunks):
+            ts, _ = trainer.chunk(ts)
+        jax.block_until_ready(ts)
+        dt = (time.perf_counter() - start) / chunks
+        rows.append({"seeds": n, "transitions_per_s": n * cfg.steps_per_chunk / dt,
+                     "updates_per_s": n * cfg.chunk_steps * cfg.updates_per_step / dt})
+        del ts
+    one = rows[0]["transitions_per_s"] / rows[0]["seeds"]
+    for row in rows:
+        row["vs_one_after_another"] = row["transitions_per_s"] / one
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = cli.Parser(prog="python -m uavjax.bench", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="what", required=True)
@@ -143,9 +215,23 @@ def main(argv: list[str] | None = None) -> int:
     learner_p.add_argument("--updates-per-step", type=cli.positive_int, default=4)
     learner_p.add_argument("--chunks", type=cli.positive_int, default=4,
                            help="timed chunks (of 25 env steps) per measurement")
+    seeds_p = sub.add_parser("seeds", help="the seed axis against one seed after another")
+    seeds_p.add_argument("--approach", default="3DDC-D", choices=sorted(APPROACHES))
+    seeds_p.add_argument("--seeds", type=cli.positive_int, nargs="+", default=[1, 2, 4],
+                         help="seed counts to time (the first is the one-seed baseline)")
+    seeds_p.add_argument("--chunks", type=cli.positive_int, default=4)
     args = parser.parse_args(argv)
     if args.what == "learner":
         return _print_learner(args)
+    if args.what == "seeds":
+        print(f"uavjax seed-axis benchmark: {args.approach} at the training defaults, "
+              f"scenario 2; {_machine()}")
+        cols = ["seeds", "transitions_per_s", "updates_per_s", "vs_one_after_another"]
+        print(" | ".join(f"{c:>22}" for c in cols))
+        for row in bench_seeds(args.approach, args.seeds, args.chunks):
+            print(" | ".join(f"{row[c]:>22.2f}" if c == "vs_one_after_another"
+                             else f"{row[c]:>22,.0f}" for c in cols), flush=True)
+        return 0
 
     print(f"uavjax env benchmark: scenario {args.scenario}, nav task, wind on, lidar 20 beams; "
           f"{_machine()}; {args.steps} control steps x {args.repeats} repeats")
@@ -172,12 +258,22 @@ def _print_learner(args) -> int:
     cols = ["approach", "transitions_per_s", "updates_per_s", "samples_per_s",
             "env_only_transitions_per_s", "update_only_per_s"]
     print(" | ".join(f"{c:>26}" for c in cols))
+    rates = {}
     for name in args.approach:
         algo, net = APPROACHES[name]["algo"], APPROACHES[name]["net"]
         row = bench_learner(algo, net, args.num_envs, args.updates_per_step, args.chunks)
         row["approach"] = f"{name} ({algo}-{net})"
         print(" | ".join(f"{row[c]:>26}" if c == "approach" else f"{row[c]:>26,.0f}"
                          for c in cols), flush=True)
+        rates[name] = (update_flops(algo, net), row["update_only_per_s"])
+    small, large = matmul_peak(256, 512, 512), matmul_peak(2048, 512, 512)
+    print(f"\nfp32 matmul peak here: {small:.0f} GFLOP/s at 256x512x512 (one update's "
+          f"shape), {large:.0f} at 2048x512x512")
+    for name, (flops, per_s) in rates.items():
+        gflops = flops * per_s / 1e9
+        print(f"{name}: {flops / 1e9:.2f} GFLOP per update (XLA), {gflops:.0f} GFLOP/s while "
+              f"updating = {gflops / small:.0%} of the 256x512x512 peak, "
+              f"{gflops / large:.0%} of the large-matmul peak")
     return 0
 
 

@@ -92,9 +92,11 @@ def _split(state: Any) -> tuple[dict, dict]:
 
 
 def save(run_dir: str | Path, step: int, state: Any, actor_params: Any,
-         config: TrainConfig) -> None:
-    """Write checkpoint `step` (blocking until complete on disk), then drop the replay
-    buffer of the older one. A failed write is a one-line CheckpointWriteError."""
+         config: TrainConfig, prune: bool = True) -> None:
+    """Write checkpoint `step` (blocking until complete on disk), then (with `prune`) drop
+    the replay buffer of the older one. A failed write is a one-line CheckpointWriteError.
+    (A group of seeds saves every seed first and prunes after, `prune_buffers`, so that a
+    kill between two seeds' saves leaves a step that every seed holds with its buffer.)"""
     run_dir = Path(run_dir)
     rest, buffer = _split(state)
     try:
@@ -106,7 +108,6 @@ def save(run_dir: str | Path, step: int, state: Any, actor_params: Any,
                 items[BUFFER] = ocp.args.StandardSave(buffer)
             mngr.save(step, args=ocp.args.Composite(**items))
             mngr.wait_until_finished()
-            older = [s for s in mngr.all_steps() if s != step]
     except Exception as err:
         for tmp in (run_dir / "checkpoints").glob(f"{step}.orbax-checkpoint-tmp*"):
             shutil.rmtree(tmp, ignore_errors=True)  # the half-written step frees its space
@@ -114,8 +115,24 @@ def save(run_dir: str | Path, step: int, state: Any, actor_params: Any,
         raise CheckpointWriteError(
             f"writing checkpoint {step} in {run_dir} failed ({_cause(err)}); the last "
             f"complete checkpoint is step {last}") from None
-    for s in older:
-        shutil.rmtree(run_dir / "checkpoints" / str(s) / BUFFER, ignore_errors=True)
+    if prune:
+        prune_buffers(run_dir, step)
+
+
+def prune_buffers(run_dir: str | Path, keep: int) -> None:
+    """Delete the replay buffer of every checkpoint but step `keep`."""
+    root = Path(run_dir) / "checkpoints"
+    for path in root.iterdir() if root.is_dir() else ():
+        if path.name.isdigit() and int(path.name) != keep:
+            shutil.rmtree(path / BUFFER, ignore_errors=True)
+
+
+def discard_after(run_dir: str | Path, step: int) -> None:
+    """Delete the checkpoints newer than `step` (a group resumes at its seeds' common step)."""
+    root = Path(run_dir) / "checkpoints"
+    for path in root.iterdir() if root.is_dir() else ():
+        if path.name.isdigit() and int(path.name) > step:
+            shutil.rmtree(path)
 
 
 @contextlib.contextmanager
@@ -139,10 +156,11 @@ def latest_step_or_none(run_dir: str | Path) -> int | None:
         return None
 
 
-def _restore(run_dir: Path, item: str, args: Any, problem: str) -> tuple[int, Any]:
-    """(step, item) of the latest checkpoint; any orbax error becomes one CheckpointError
-    line: "checkpoint <step> in <run_dir> <problem> (<error>)"."""
-    step = latest_step(run_dir)
+def _restore(run_dir: Path, item: str, args: Any, problem: str,
+             step: int | None = None) -> tuple[int, Any]:
+    """(step, item) of checkpoint `step` (default the latest); any orbax error becomes one
+    CheckpointError line: "checkpoint <step> in <run_dir> <problem> (<error>)"."""
+    step = latest_step(run_dir) if step is None else step
     if step is None:
         raise CheckpointError(f"no checkpoint in {run_dir}")
     try:
@@ -173,9 +191,10 @@ def check_compatible(saved: TrainConfig, wanted: TrainConfig, run_dir: str | Pat
                 f"(algo {saved.algo}, net {saved.net})")
 
 
-def restore_state(run_dir: str | Path, template: Any,
-                  report=print) -> tuple[int, Any]:
-    """The latest TrainingState, shaped like `template`; returns (step, state).
+def restore_state(run_dir: str | Path, template: Any, report=print,
+                  step: int | None = None) -> tuple[int, Any]:
+    """The TrainingState of checkpoint `step` (default the latest), shaped like `template`;
+    returns (step, state).
 
     Leaves are matched by path. A leaf the checkpoint lacks (a field added since it was
     written) keeps the template's value, and `report` gets one line naming it; a leaf of
@@ -184,14 +203,14 @@ def restore_state(run_dir: str | Path, template: Any,
     run_dir = Path(run_dir)
     want_rest, want_buffer = _split(template)
     step, rest = _restore(run_dir, "state", ocp.args.StandardRestore(),
-                          "does not match this run or is corrupt")
+                          "does not match this run or is corrupt", step)
     if not set(rest) & set(want_rest):
         raise CheckpointError(f"checkpoint {step} in {run_dir} keys its state by position (an "
                               "older uavjax) or is not a TrainingState: it cannot be resumed "
                               "(load_policy and eval.py still read its policy)")
     if want_buffer:
         _, buffer = _restore(run_dir, BUFFER, ocp.args.StandardRestore(),
-                             "holds no replay buffer or it is corrupt")
+                             "holds no replay buffer or it is corrupt", step)
         rest = rest | buffer
     want = want_rest | want_buffer
     missing = sorted(set(want) - set(rest))

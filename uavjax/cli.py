@@ -56,6 +56,17 @@ positive_int = _int_at_least(1, "a positive integer")
 integer = _int_at_least(-sys.maxsize, "an integer")
 
 
+def seed_list(text: str) -> list[int]:
+    """"0,1,2" -> [0, 1, 2]: distinct non-negative integers."""
+    try:
+        seeds = [int(t) for t in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seeds as 0,1,2, got {text!r}") from None
+    if min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"expected distinct non-negative seeds, got {text!r}")
+    return seeds
+
+
 def finite_float(text: str) -> float:
     try:
         value = float(text)

@@ -73,11 +73,23 @@ class Result:
     metrics: dict[str, float]
     stats: evaluation.EpisodeStats  # numpy, per trial (path included)
     wall_s: float
+    ctrl_dt: float
+    num_targets: int
+    train_seed: int | None = None
+    """The training seed of the run (None for BUG2)."""
+
+    def per_trial(self, name: str) -> np.ndarray:
+        """One value per trial: success (0/1), time_all (s), waypoint_pct (%)."""
+        s = self.stats
+        return {"success": lambda: (np.asarray(s.success) > 0).astype(float),
+                "time_all": lambda: np.asarray(s.steps, float) * self.ctrl_dt,
+                "waypoint_pct": lambda: 100.0 * np.asarray(s.waypoints, float)
+                / self.num_targets}[name]()
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready: everything but the per-trial stats, NaN as null, and the commit."""
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-               if f.name != "stats"}
+               if f.name not in ("stats", "ctrl_dt", "num_targets")}
         out["metrics"] = {k: None if isinstance(v, float) and not math.isfinite(v) else v
                           for k, v in self.metrics.items()}
         return out | {"commit": commit()}
@@ -114,10 +126,10 @@ def evaluate(env, trials: int, seed: int, policy: Policy | None = None,
     """All `trials` of one approach (a trained `policy`, or BUG2 when None) in one jitted
     rollout; paths recorded for the figures."""
     if policy is None:
-        params, approach, step = None, BUG2, None
+        params, approach, step, train_seed = None, BUG2, None, None
     else:
         check_policy(policy, env, run_dir)
-        params = policy.params
+        params, train_seed = policy.params, policy.config.seed
         approach, step = approach_of(policy.config), checkpoint.latest_step(run_dir)
     rollout = _rollout(env, trials, policy)
     tic = time.time()
@@ -126,7 +138,66 @@ def evaluate(env, trials: int, seed: int, policy: Policy | None = None,
     return Result(approach=approach, scenario=cfg.scenario, task=cfg.task, wind=cfg.wind,
                   trials=trials, seed=seed, run_dir=None if run_dir is None else str(run_dir),
                   checkpoint_step=step, metrics=metrics(stats, env.dt, env.num_targets),
-                  stats=stats, wall_s=round(time.time() - tic, 1))
+                  stats=stats, wall_s=round(time.time() - tic, 1), ctrl_dt=env.dt,
+                  num_targets=env.num_targets, train_seed=train_seed)
+
+
+# Statistics over training seeds ------------------------------------------------------
+LEVEL = 0.95
+RESAMPLES = 10_000
+
+
+def bootstrap_interval(per_seed: list[np.ndarray], level: float = LEVEL,
+                       resamples: int = RESAMPLES, seed: int = 0) -> tuple[float, float, float]:
+    """(mean, low, high): the mean over seeds of each seed's mean over its trials, and its
+    `level` percentile interval from a two-stage bootstrap: seeds resampled with
+    replacement, and each seed's trials resampled with replacement (so that one seed still
+    gets the trials' sampling noise). Fixed `seed`: the same data give the same interval.
+
+    With few seeds a percentile bootstrap is too narrow (with 3 seeds it can only see 10
+    distinct seed draws); the tables give the number of seeds beside every interval."""
+    rng = np.random.default_rng(seed)
+    values = [np.asarray(v, float) for v in per_seed]
+    trial_means = np.stack([v[rng.integers(0, len(v), (resamples, len(v)))].mean(axis=1)
+                            for v in values])  # (seeds, resamples)
+    pick = rng.integers(0, len(values), (resamples, len(values)))
+    boot = trial_means[pick, np.arange(resamples)[:, None]].mean(axis=1)
+    tail = 100 * (1 - level) / 2
+    low, high = np.percentile(boot, [tail, 100 - tail])
+    return float(np.mean([v.mean() for v in values])), float(low), float(high)
+
+
+@dataclasses.dataclass
+class Cell:
+    """One approach on one setting over its training seeds (one Result per seed; BUG2 has
+    one, trained on nothing)."""
+
+    results: list[Result]
+
+    @property
+    def first(self) -> Result:
+        return self.results[0]
+
+    def interval(self, name: str) -> tuple[float, float, float]:
+        """(mean, low, high) of a per-trial metric (Result.per_trial) over the seeds."""
+        return bootstrap_interval([r.per_trial(name) for r in self.results])
+
+    def summary(self) -> dict[str, Any]:
+        """The cell's figures over seeds: each per-trial metric's mean and interval, the
+        pooled time of the successes, collisions and time-outs per seed."""
+        out: dict[str, Any] = {"approach": self.first.approach, "scenario": self.first.scenario,
+                               "task": self.first.task, "seeds": len(self.results),
+                               "train_seeds": [r.train_seed for r in self.results],
+                               "level": LEVEL}
+        for name in ("success", "time_all", "waypoint_pct"):
+            out[name], out[f"{name}_low"], out[f"{name}_high"] = self.interval(name)
+        times = np.concatenate([r.per_trial("time_all")[r.per_trial("success") > 0]
+                                for r in self.results])
+        out["time_success"] = float(times.mean()) if times.size else None
+        out["time_success_std"] = float(times.std()) if times.size else None
+        for key in ("n_collision", "n_timeout"):
+            out[key] = float(np.mean([r.metrics[key] for r in self.results]))
+        return out
 
 
 # Compiled rollouts, kept by what fixes them: an approach's trials on the same setting (other
@@ -148,12 +219,13 @@ def _rollout(env, trials: int, policy: Policy | None):
 
 
 # Run discovery --------------------------------------------------------------------------
-def find_runs(root: Path) -> dict[tuple[str, int], Path]:
-    """(approach, scenario) -> run directory under `root`: runs with a checkpoint, trained
+def find_runs(root: Path) -> dict[tuple[str, int], list[Path]]:
+    """(approach, scenario) -> run directories under `root` (searched to any depth, so the
+    seed<S>/ runs of a group count), one per training seed: runs with a checkpoint, trained
     in the paper's environment (every EnvConfig field at its default but the scenario); of
-    several, the one trained longest (then the newest)."""
-    found: dict[tuple[str, int], tuple[tuple, Path]] = {}
-    for config_path in sorted(Path(root).glob("*/config.json")):
+    several runs of one seed, the one trained longest (then the newest). Sorted by seed."""
+    found: dict[tuple[str, int, int], tuple[tuple, Path]] = {}
+    for config_path in sorted(Path(root).rglob("config.json")):
         run_dir = config_path.parent
         try:
             cfg = checkpoint.read_config(run_dir)
@@ -162,11 +234,14 @@ def find_runs(root: Path) -> dict[tuple[str, int], Path]:
             continue
         if step is None or cfg.env != envs.EnvConfig(scenario=cfg.env.scenario):
             continue
-        key = (approach_of(cfg), cfg.env.scenario)
+        key = (approach_of(cfg), cfg.env.scenario, cfg.seed)
         rank = (step, config_path.stat().st_mtime)
         if key[0] in APPROACHES and (key not in found or rank > found[key][0]):
             found[key] = (rank, run_dir)
-    return {k: v for k, (_, v) in found.items()}
+    runs: dict[tuple[str, int], list[Path]] = {}
+    for (approach, scenario, _), (_, run_dir) in sorted(found.items()):
+        runs.setdefault((approach, scenario), []).append(run_dir)
+    return runs
 
 
 # Output ---------------------------------------------------------------------------------
@@ -200,10 +275,19 @@ def write_trials(result: Result, path: Path, ctrl_dt: float) -> Path:
     return path
 
 
-def write_json(results: list[Result], path: Path) -> Path:
+def write_json(results: list[Result], path: Path, cells: list[Cell] | None = None) -> Path:
+    """The per-run summaries (a list); with `cells`, {"cells": the figures over seeds,
+    "runs": the per-run summaries}."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps([r.summary() for r in results], indent=1, allow_nan=False))
+    runs = [r.summary() for r in results]
+    data = runs if cells is None else {"cells": [_finite(c.summary()) for c in cells],
+                                       "runs": runs}
+    path.write_text(json.dumps(data, indent=1, allow_nan=False))
     return path
+
+
+def _finite(d: dict) -> dict:
+    return {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in d.items()}
 
 
 def _pm(mean, std, digits=2) -> str:
@@ -212,8 +296,27 @@ def _pm(mean, std, digits=2) -> str:
     return f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
-def _verdict(ours: float, paper: float) -> str:
-    return "beats" if ours > paper else ("ties" if ours == paper else "misses")
+def _verdict(low: float, high: float, paper: float) -> str:
+    """Against the paper's figure, by our 95 % interval: above it, inside it, below it."""
+    return "beats" if low > paper else ("misses" if high < paper else "ties")
+
+
+def _ci(mean: float, low: float, high: float, digits: int = 0, unit: str = "") -> str:
+    return f"{mean:.{digits}f}{unit} [{low:.{digits}f}, {high:.{digits}f}]"
+
+
+def _runs(cell: Cell) -> str:
+    """`3DDC-D-s2/seed{0,1,2}` (2000000): the runs of a cell and their checkpoint steps."""
+    dirs = [Path(r.run_dir) for r in cell.results if r.run_dir is not None]
+    if not dirs:
+        return "-"
+    steps = ", ".join(str(s) for s in sorted({r.checkpoint_step for r in cell.results}))
+    parents = {d.parent for d in dirs}
+    if len(dirs) > 1 and len(parents) == 1 and all(d.name.startswith("seed") for d in dirs):
+        names = f"{dirs[0].parent.name}/seed{{{','.join(d.name[4:] for d in dirs)}}}"
+    else:
+        names = ", ".join(d.name for d in dirs)
+    return f"`{names}` ({steps})"
 
 
 def format_result(r: Result) -> str:
@@ -237,51 +340,60 @@ def format_result(r: Result) -> str:
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 
 
-def markdown_tables(results: dict[tuple[int, str, str], Result | None]) -> str:
-    """The paper's Table 1 (navigation) and Table 2 (waypoints), ours beside theirs.
+def markdown_tables(cells: dict[tuple[int, str, str], Cell | None]) -> str:
+    """The paper's Table 1 (navigation) and Table 2 (waypoints), ours beside theirs: every
+    figure of ours is the mean over the cell's training seeds with its 95 % interval
+    (`bootstrap_interval`), and the verdict against the paper uses the interval.
 
-    `results[(scenario, task, approach)]` is None for an approach without a trained run.
+    `cells[(scenario, task, approach)]` is None for an approach without a trained run.
     """
     out = []
     titles = (("nav", "Table 1: navigation task"), ("waypoint", "Table 2: waypoint task"))
     for task, title in titles:
-        if not any(k[1] == task for k in results):
+        if not any(k[1] == task for k in cells):
             continue
         wp = task == "waypoint"
-        head = ["Scenario", "Approach", "Success", "paper", "vs paper",
-                "Time, all trials (s)", "paper", "Time, successes (s)"]
-        head += ["Waypoints %", "paper"] if wp else []
-        head += ["Coll.", "Time-outs", "Run (checkpoint step)"]
-        lines = [f"**{title}** (ours beside the paper's; times are simulated seconds, "
-                 "mean ± std)", "", "| " + " | ".join(head) + " |",
-                 "|" + "---|" * len(head)]
+        head = ["Scenario", "Approach", "Seeds", "Success % [95 % CI]", "paper", "vs paper",
+                "Time, all trials (s) [95 % CI]", "paper", "Time, successes (s)"]
+        head += ["Waypoints % [95 % CI]", "paper"] if wp else []
+        head += ["Coll. / seed", "Time-outs / seed", "Runs (checkpoint step)"]
+        lines = [f"**{title}** (ours beside the paper's; ours: mean over training seeds and "
+                 "95 % interval, times in simulated seconds; the paper's: mean ± std)", "",
+                 "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for scenario in envs.SCENARIOS:
             for approach in ORDER:
                 key = (scenario, task, approach)
-                if key not in results:
+                if key not in cells:
                     continue
-                r = results[key]
+                cell = cells[key]
                 paper = (PAPER_WAYPOINT if wp else PAPER_NAV)[(scenario, approach)]
                 row = [str(scenario), approach]
-                if r is None:
-                    row += ["not trained", f"{paper[0]} %", "", "", _pm(paper[1], paper[2]), ""]
+                if cell is None:
+                    row += ["0", "not trained", f"{paper[0]} %", "", "",
+                            _pm(paper[1], paper[2]), ""]
                     row += ["", f"{paper[3]} %"] if wp else []
                     row += ["", "", ""]
                 else:
-                    m = r.metrics
-                    ours = 100 * m["success"]
-                    verdict = _verdict(round(ours), paper[0])
+                    c = cell.summary()
+                    succ = [100 * c[k] for k in ("success", "success_low", "success_high")]
+                    verdict = _verdict(succ[1], succ[2], paper[0])
                     if wp:
-                        verdict += f" / {_verdict(round(m['waypoint_pct'], 1), paper[3])}"
-                    row += [f"{ours:.0f} %", f"{paper[0]} %", verdict,
-                            _pm(m["time_all"], m["time_all_std"]), _pm(paper[1], paper[2]),
-                            _pm(m["time_success"], m["time_success_std"])]
-                    row += [f"{m['waypoint_pct']:.1f} %", f"{paper[3]} %"] if wp else []
-                    run = ("-" if r.run_dir is None
-                           else f"`{Path(r.run_dir).name}` ({r.checkpoint_step})")
-                    row += [str(m["n_collision"]), str(m["n_timeout"]), run]
+                        verdict += " / " + _verdict(c["waypoint_pct_low"],
+                                                    c["waypoint_pct_high"], paper[3])
+                    row += [str(c["seeds"]), _ci(*succ), f"{paper[0]} %", verdict,
+                            _ci(c["time_all"], c["time_all_low"], c["time_all_high"], 2),
+                            _pm(paper[1], paper[2]),
+                            _pm(c["time_success"], c["time_success_std"])]
+                    if wp:
+                        row += [_ci(c["waypoint_pct"], c["waypoint_pct_low"],
+                                    c["waypoint_pct_high"], 1), f"{paper[3]} %"]
+                    row += [f"{c['n_collision']:g}", f"{c['n_timeout']:g}", _runs(cell)]
                 lines.append("| " + " | ".join(row) + " |")
         if wp:
             lines += ["", "vs paper: success / waypoint percentage."]
         out.append("\n".join(lines))
+    out.append("vs paper: beats where our 95 % interval lies above the paper's figure, misses "
+               "where it lies below, ties where it holds it. The interval: a two-stage "
+               "bootstrap over training seeds and trials (uavjax.protocol.bootstrap_interval);"
+               " with one seed it holds only the trials' noise.")
     return "\n\n".join(out) + "\n"

@@ -1,4 +1,11 @@
-"""The training loop: one TrainingState, env steps and gradient steps in one jitted scan.
+"""The training loop: env steps and gradient steps of one or more seeds in one jitted scan.
+
+The state of every seed is a TrainingState; a run stacks them on a leading seed axis
+(`train` one seed, `train_group` several: purejaxrl's vmap over seeds), each seed with its
+own params, optimiser states, envs, replay buffer and rng, and its own run directory. The
+seeds' envs are stepped as one flat batch, and the seeds' updates are vmapped; since the
+seeds move in lockstep, the learning-start switch and TD3's policy delay are decided once
+for all and stay real branches (a `lax.cond` under vmap would run both).
 
 `train(config, run_dir)` runs `config.num_chunks` jitted chunks. A chunk is a `lax.scan` over
 `chunk_steps` vectorised env steps; each env step acts in all `num_envs` envs (the LSTM carry
@@ -17,7 +24,7 @@ import functools
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -75,74 +82,100 @@ class Trainer:
                                   cfg.sample_length)
         self.chunk = jax.jit(self._chunk, donate_argnums=0)
         self._init_jit = jax.jit(self._init)
-        self.evaluate = jax.jit(evaluation.make_rollout(
-            self.env, evaluation.on_obs(self.policy), self.agent.initial_carry, cfg.eval_episodes))
+        # The periodic evaluation of every seed's actor on its own episode set.
+        self.evaluate = jax.jit(jax.vmap(evaluation.make_rollout(
+            self.env, evaluation.on_obs(self.policy), self.agent.initial_carry,
+            cfg.eval_episodes)))
 
     def policy(self, actor_params, obs, carry):
         """Deterministic action (the evaluation policy)."""
         return self.agent.act(actor_params, obs, carry, jax.random.PRNGKey(0), explore=False)
 
-    def init(self, seed: int | None = None) -> TrainingState:
-        """The state before the first step of seed `seed` (default the config's); jitted
-        (eager MJX is slow), the seed a traced argument."""
-        return self._init_jit(jax.random.PRNGKey(self.config.seed if seed is None else seed))
+    def init(self, seeds: int | Sequence[int] | None = None) -> TrainingState:
+        """The state before the first step of every seed in `seeds` (default: the config's
+        seed), stacked on a leading seed axis; jitted (eager MJX is slow), the seeds traced."""
+        return self._init_jit(jnp.stack([jax.random.PRNGKey(s) for s in
+                                         self._seeds(seeds)]))
 
-    def eval_key(self, seed: int | None = None) -> jax.Array:
-        """The fixed evaluation episode set of a seed, the same at every evaluation (and for
-        every algorithm)."""
-        return jax.random.fold_in(jax.random.PRNGKey(self.config.seed if seed is None
-                                                     else seed), 0x5EED)
+    def eval_keys(self, seeds: int | Sequence[int] | None = None) -> jax.Array:
+        """The fixed evaluation episode set of each seed, the same at every evaluation (and
+        for every algorithm): (seeds, 2)."""
+        return jnp.stack([jax.random.fold_in(jax.random.PRNGKey(s), 0x5EED)
+                          for s in self._seeds(seeds)])
 
-    def _init(self, key: jax.Array) -> TrainingState:
+    def _seeds(self, seeds) -> list[int]:
+        if seeds is None:
+            return [self.config.seed]
+        return [int(seeds)] if np.ndim(seeds) == 0 else [int(s) for s in seeds]
+
+    def _init(self, keys: jax.Array) -> TrainingState:
         cfg = self.config
-        k_agent, k_env, rng = jax.random.split(key, 3)
-        params, opt = self.agent.init(k_agent)
-        env_state = self.train_env.reset(jax.random.split(k_env, cfg.num_envs))
-        carry = self.agent.initial_carry((cfg.num_envs,))
-        first = jnp.ones((cfg.num_envs,))
-        example = Transition(obs=env_state.obs[0], action=jnp.zeros(3), reward=jnp.zeros(()),
-                             terminal=jnp.zeros(()), next_obs=env_state.obs[0],
-                             first=jnp.zeros(()),
-                             carry=jax.tree.map(lambda c: c[0], carry))
+        k_agent, k_env, rng = jnp.moveaxis(jax.vmap(lambda k: jax.random.split(k, 3))(keys),
+                                           1, 0)
+        params, opt = jax.vmap(self.agent.init)(k_agent)
+        env_keys = jax.vmap(lambda k: jax.random.split(k, cfg.num_envs))(k_env)
+        env_state = self._env(self.train_env.reset, env_keys)
+        seeds = keys.shape[0]
+        carry = self.agent.initial_carry((seeds, cfg.num_envs))
+        obs0 = env_state.obs[0, 0]
+        example = Transition(obs=obs0, action=jnp.zeros(3), reward=jnp.zeros(()),
+                             terminal=jnp.zeros(()), next_obs=obs0, first=jnp.zeros(()),
+                             carry=self.agent.initial_carry())
+        buffer = jax.vmap(lambda _: self.buffer.init(example))(jnp.arange(seeds))
+        zeros = jnp.zeros((seeds,), jnp.int32)
         ts = TrainingState(params=params, opt=opt, env_state=env_state, carry=carry,
-                           first=first, buffer=self.buffer.init(example), rng=rng,
-                           env_steps=jnp.zeros((), jnp.int32), updates=jnp.zeros((), jnp.int32),
-                           ep_return=jnp.zeros((cfg.num_envs,)))
+                           first=jnp.ones((seeds, cfg.num_envs)), buffer=buffer, rng=rng,
+                           env_steps=zeros, updates=zeros,
+                           ep_return=jnp.zeros((seeds, cfg.num_envs)))
         # Distinct buffers for every leaf (targets start equal to the online nets), since
         # the chunk donates the whole state.
         return jax.tree.map(lambda x: jnp.array(x, copy=True), ts)
+
+    def _env(self, fn, *args):
+        """`fn` of the batched training env on (seeds, envs, ...) arguments: the seeds'
+        envs flattened into one batch, so that the auto-reset's branch stays one branch."""
+        lead = jax.tree.leaves(args)[0].shape[:2]
+        flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), args)
+        return jax.tree.map(lambda x: x.reshape(lead + x.shape[1:]), fn(*flat))
 
     # One jitted chunk ----------------------------------------------------------------------
     def _chunk(self, ts: TrainingState):
         ts, out = jax.lax.scan(self._iteration, ts, None, length=self.config.chunk_steps)
         learned = out.pop("learned")
         weight = learned / jnp.maximum(learned.sum(), 1.0)
-        losses = {k: jnp.sum(out.pop(k) * weight) for k in LOSSES}
-        finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in
-                                    jax.tree.leaves((losses, ts.params))]))
+        losses = {k: jnp.einsum("ts,t->s", out.pop(k), weight) for k in LOSSES}
+        finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x).reshape(x.shape[0], -1), axis=1)
+                                    for x in jax.tree.leaves((losses, ts.params))]), axis=0)
         return ts, {**out, **losses, "finite": finite, "learned": learned.sum()}
 
     def _iteration(self, ts: TrainingState, _):
+        """One vectorised env step of every seed, then its updates. The seeds move in
+        lockstep (same step counts), so the learning-start switch and the policy delay are
+        decided once for all of them and stay real branches under the seeds' vmap."""
         cfg, agent = self.config, self.agent
-        rng, k_act, k_rand, k_learn = jax.random.split(ts.rng, 4)
-        warmup = ts.env_steps * cfg.num_envs < cfg.learning_starts
-        action, carry = agent.act(ts.params.actor, ts.env_state.obs, ts.carry, k_act,
-                                  explore=True)
-        uniform = jax.random.uniform(k_rand, action.shape, minval=-1.0, maxval=1.0)
+        rng, k_act, k_rand, k_learn = jnp.moveaxis(
+            jax.vmap(lambda k: jax.random.split(k, 4))(ts.rng), 1, 0)
+        warmup = ts.env_steps[0] * cfg.num_envs < cfg.learning_starts
+        action, carry = jax.vmap(functools.partial(agent.act, explore=True))(
+            ts.params.actor, ts.env_state.obs, ts.carry, k_act)
+        uniform = jax.vmap(lambda k: jax.random.uniform(k, action.shape[1:], minval=-1.0,
+                                                        maxval=1.0))(k_rand)
         action = jnp.where(warmup, uniform, action)
-        state = self.train_env.step(ts.env_state, action)
+        state = self._env(self.train_env.step, ts.env_state, action)
         done = state.done
         transition = Transition(
             obs=ts.env_state.obs, action=action, reward=state.reward,
             terminal=done * (1.0 - state.info["truncation"]),
             next_obs=state.info["final_obs"], first=ts.first, carry=ts.carry)
-        buffer = self.buffer.add(ts.buffer, jax.tree.map(lambda x: x[:, None], transition))
+        buffer = jax.vmap(self.buffer.add)(ts.buffer,
+                                           jax.tree.map(lambda x: x[:, :, None], transition))
         ep_return = ts.ep_return + state.reward
         episode = {"done": done, "return": ep_return, "success": state.metrics["success"],
                    "collision": state.metrics["collision"], "length": state.info["steps"],
-                   "nonfinite": jnp.sum(state.metrics["nonfinite"])}
+                   "nonfinite": jnp.sum(state.metrics["nonfinite"], axis=-1)}
 
-        learn = ~warmup & self.buffer.can_sample(buffer) & (cfg.updates_per_step > 0)
+        learn = (~warmup & self.buffer.can_sample(jax.tree.map(lambda x: x[0], buffer))
+                 & (cfg.updates_per_step > 0))
         params, opt, updates, metrics = jax.lax.cond(
             learn, self._learn, self._no_learn, ts.params, ts.opt, buffer, k_learn, ts.updates)
         ts = ts.replace(params=params, opt=opt, env_state=state,
@@ -152,20 +185,40 @@ class Trainer:
         return ts, {**episode, **metrics, "learned": learn.astype(jnp.float32)}
 
     def _learn(self, params, opt, buffer, key, updates):
+        agent = self.agent
+
         def one(carry, k):
             params, opt, updates = carry
-            k_sample, k_update = jax.random.split(k)
-            seq = self.buffer.sample(buffer, k_sample).experience
-            params, opt, m = self.agent.update(params, opt, seq, k_update, updates)
+            k_sample, k_critic, k_actor = jnp.moveaxis(
+                jax.vmap(lambda k: jax.random.split(k, 3))(k), 1, 0)
+            seq = jax.vmap(self.buffer.sample)(buffer, k_sample).experience
+            params, opt, m = jax.vmap(agent.critic_step)(params, opt, seq, k_critic)
+            (params, opt), actor_loss = jax.lax.cond(
+                agent.actor_due(updates[0]),
+                lambda a: jax.vmap(agent.actor_step)(*a, seq, k_actor),
+                lambda a: (a, jnp.zeros(updates.shape)), (params, opt))
+            m = {**m, "actor_loss": actor_loss, "alpha": jnp.exp(params.log_alpha)}
             return (params, opt, updates + 1), m
 
-        keys = jax.random.split(key, self.config.updates_per_step)
+        keys = jnp.moveaxis(jax.vmap(lambda k: jax.random.split(k, self.config.updates_per_step)
+                                     )(key), 1, 0)
         (params, opt, updates), m = jax.lax.scan(one, (params, opt, updates), keys)
-        return params, opt, updates, jax.tree.map(jnp.mean, m)
+        return params, opt, updates, jax.tree.map(lambda x: jnp.mean(x, axis=0), m)
 
     def _no_learn(self, params, opt, buffer, key, updates):
-        metrics = {**dict.fromkeys(LOSSES, jnp.zeros(())), "alpha": jnp.exp(params.log_alpha)}
+        zeros = jnp.zeros(updates.shape)
+        metrics = {**dict.fromkeys(LOSSES, zeros), "alpha": jnp.exp(params.log_alpha)}
         return params, opt, updates, metrics
+
+
+def seed_state(ts: Any, k: int) -> Any:
+    """Seed k's slice of a state stacked on the seed axis (what a run's checkpoint holds)."""
+    return jax.tree.map(lambda x: x[k], ts)
+
+
+def stack_states(states: Sequence[Any]) -> Any:
+    """The inverse of `seed_state`: per-seed states stacked on a leading seed axis."""
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *states)
 
 
 def make_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None) -> Trainer:
@@ -182,69 +235,122 @@ def _trainer(config: TrainConfig, env: envs.UAVNavEnv | None) -> Trainer:
     return make_trainer(config, env)
 
 
-def _episode_rows(out: dict, first_step: int, num_envs: int) -> list[tuple]:
-    """(step, return, success, collision, length) of the episodes finished in a chunk."""
-    done = np.asarray(out["done"]) > 0
+def _episode_rows(out: dict, seed: int, first_step: int, num_envs: int) -> list[tuple]:
+    """(step, return, success, collision, length) of the episodes that seed index `seed`
+    finished in a chunk."""
+    done = np.asarray(out["done"][:, seed]) > 0
     rows = []
     for t, e in zip(*np.nonzero(done)):
         step = first_step + (int(t) + 1) * num_envs
-        rows.append((step, float(out["return"][t, e]), int(out["success"][t, e]),
-                     int(out["collision"][t, e]), int(out["length"][t, e])))
+        rows.append((step, float(out["return"][t, seed, e]), int(out["success"][t, seed, e]),
+                     int(out["collision"][t, seed, e]), int(out["length"][t, seed, e])))
     return rows
 
 
 def train(config: TrainConfig, run_dir: str | Path, resume: bool = False,
           progress: bool = True, env: envs.UAVNavEnv | None = None) -> dict:
-    """Train (or, with `resume`, continue) the run in `run_dir`; returns the last eval row.
+    """Train (or, with `resume`, continue) the run of `config.seed` in `run_dir`; returns
+    the last eval row.
 
     Raises checkpoint.CheckpointError for a missing/mismatched checkpoint or an unusable
     run directory, checkpoint.CheckpointWriteError when a checkpoint cannot be written,
     and NonFiniteError when losses or parameters stop being finite. `env` replaces the
     config's UAVNavEnv (the tests train in a stub env).
     """
-    cfg = config.resolve()
-    run_dir = Path(run_dir)
-    if resume:
-        checkpoint.check_compatible(checkpoint.read_config(run_dir), cfg, run_dir)
-    elif checkpoint.latest_step(run_dir) is not None:
-        raise checkpoint.CheckpointError(
-            f"{run_dir} already holds a run; continue it with --resume {run_dir} or choose "
-            "another --run-dir")
-    try:
-        run_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise checkpoint.CheckpointError(f"run directory {run_dir} is unusable "
-                                         f"({err.strerror})") from None
-    trainer = _trainer(dataclasses.replace(cfg, seed=0, total_steps=1, eval_every=1), env)
-    ts = trainer.init(cfg.seed)
-    eval_key = trainer.eval_key(cfg.seed)
+    return _run(config.resolve(), [config.seed], [Path(run_dir)], resume, progress, env)[0]
+
+
+def train_group(config: TrainConfig, seeds: Sequence[int], group_dir: str | Path,
+                resume: bool = False, progress: bool = True,
+                env: envs.UAVNavEnv | None = None) -> list[dict]:
+    """Train one independent agent per seed of `seeds` in one process (their chunks and
+    evaluations vmapped over a leading seed axis), each into the normal run directory
+    `group_dir/seed<S>/`; `resume` continues every seed from the newest checkpoint that all
+    of them hold. Returns each seed's last eval row; raises as `train`."""
+    seeds = [int(s) for s in seeds]
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds must be distinct and at least one, got {seeds}")
+    group_dir = Path(group_dir)
+    return _run(config.resolve(), seeds, [seed_dir(group_dir, s) for s in seeds], resume,
+                progress, env)
+
+
+def seed_dir(group_dir: str | Path, seed: int) -> Path:
+    """The run directory of seed `seed` in a group."""
+    return Path(group_dir) / f"seed{seed}"
+
+
+def group_seeds(group_dir: str | Path) -> list[int]:
+    """The seeds of the group in `group_dir` (its seed<S>/ run directories), sorted; [] when
+    it is not a group."""
+    root = Path(group_dir)
+    found = [int(p.name[4:]) for p in root.glob("seed*")
+             if p.name[4:].isdigit() and (p / "config.json").is_file()] if root.is_dir() else []
+    return sorted(found)
+
+
+def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
+         progress: bool, env: envs.UAVNavEnv | None) -> list[dict]:
+    configs = [dataclasses.replace(cfg, seed=s) for s in seeds]
     resume_step = None
     if resume:
-        resume_step, ts = checkpoint.restore_state(
-            run_dir, ts, report=lambda line: print(f"note: {line}", file=sys.stderr))
+        for c, run_dir in zip(configs, run_dirs):
+            checkpoint.check_compatible(checkpoint.read_config(run_dir), c, run_dir)
+        resume_step = min(checkpoint.latest_step(d) for d in run_dirs)
+    else:
+        for run_dir in run_dirs:
+            if checkpoint.latest_step(run_dir) is not None:
+                raise checkpoint.CheckpointError(
+                    f"{run_dir} already holds a run; continue it with --resume or choose "
+                    "another --run-dir")
+    for run_dir in run_dirs:
+        try:
+            run_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise checkpoint.CheckpointError(f"run directory {run_dir} is unusable "
+                                             f"({err.strerror})") from None
+    trainer = _trainer(dataclasses.replace(cfg, seed=0, total_steps=1, eval_every=1), env)
+    ts = trainer.init(seeds)
+    eval_keys = trainer.eval_keys(seeds)
+    if resume:
+        note = lambda line: print(f"note: {line}", file=sys.stderr)  # noqa: E731
+        states = []
+        for k, run_dir in enumerate(run_dirs):
+            checkpoint.discard_after(run_dir, resume_step)  # a seed saved past the others
+            states.append(checkpoint.restore_state(run_dir, seed_state(ts, k), report=note,
+                                                   step=resume_step)[1])
+        ts = stack_states(states)
     start_chunk = (resume_step or 0) // cfg.steps_per_chunk
-    checkpoint.write_config_json(run_dir, cfg)
-    log = RunLog(run_dir, resume_step=resume_step)
+    logs = []
+    for c, run_dir in zip(configs, run_dirs):
+        checkpoint.write_config_json(run_dir, c)
+        logs.append(RunLog(run_dir, resume_step=resume_step))
 
-    # (return, success) of the latest episodes, for the moving averages.
-    old = read_episodes(run_dir)
-    episodes = len(old["step"])
-    recent = collections.deque(zip(old["return"], old["success"]), maxlen=WINDOW)
-    last_eval = last_progress_row(run_dir) if resume else {}
-    start = time.time() - last_eval.get("wall_s", 0.0)  # wall clock goes on across resumes
+    # (return, success) of each seed's latest episodes, for the moving averages.
+    olds = [read_episodes(d) for d in run_dirs]
+    episodes = [len(old["step"]) for old in olds]
+    recent = [collections.deque(zip(old["return"], old["success"]), maxlen=WINDOW)
+              for old in olds]
+    last = [last_progress_row(d) if resume else {} for d in run_dirs]
+    start = time.time() - last[0].get("wall_s", 0.0)  # wall clock goes on across resumes
 
-    def evaluate(step: int, extra: dict) -> dict:
-        stats = trainer.evaluate(ts.params.actor, eval_key)
-        ev = evaluation.summarise(stats, trainer.env.dt, trainer.env.num_targets)
-        row = {"step": step, "wall_s": round(time.time() - start, 1), "episodes": episodes,
-               "train_return_ma": _mean([r for r, _ in recent]),
-               "train_success_ma": _mean([s for _, s in recent]),
-               **{f"eval_{k}": v for k, v in ev.items()}, **extra}
-        log.progress(row)
-        return row
+    def evaluate(step: int, extras: list[dict]) -> list[dict]:
+        stats = jax.device_get(trainer.evaluate(ts.params.actor, eval_keys))
+        rows = []
+        for k, log in enumerate(logs):
+            ev = evaluation.summarise(seed_state(stats, k), trainer.env.dt,
+                                      trainer.env.num_targets)
+            row = {"step": step, "wall_s": round(time.time() - start, 1),
+                   "episodes": episodes[k],
+                   "train_return_ma": _mean([r for r, _ in recent[k]]),
+                   "train_success_ma": _mean([s for _, s in recent[k]]),
+                   **{f"eval_{key}": v for key, v in ev.items()}, **extras[k]}
+            log.progress(row)
+            rows.append(row)
+        return rows
 
-    if not resume:  # the untrained policy; the learner columns start empty
-        last_eval = evaluate(0, dict.fromkeys(LEARNER_COLUMNS, float("nan")))
+    if not resume:  # the untrained policies; the learner columns start empty
+        last = evaluate(0, [dict.fromkeys(LEARNER_COLUMNS, float("nan"))] * len(seeds))
     bar = tqdm(total=cfg.num_chunks * cfg.steps_per_chunk, initial=start_chunk *
                cfg.steps_per_chunk, unit="step", disable=not progress, dynamic_ncols=True)
     try:
@@ -254,31 +360,48 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False,
             out = jax.device_get(out)
             first_step = chunk * cfg.steps_per_chunk
             step = first_step + cfg.steps_per_chunk
-            if not out["finite"]:
-                last = checkpoint.latest_step(run_dir)
+            bad = [s for s, ok in zip(seeds, out["finite"]) if not ok]
+            if bad:
+                where = ", ".join(f"step {checkpoint.latest_step(d)} in {d}" for d in run_dirs)
                 raise NonFiniteError(
-                    f"non-finite loss or parameters in the chunk ending at step {step}; "
-                    f"nothing of it was saved (last checkpoint: step {last} in {run_dir})")
-            rows = _episode_rows(out, first_step, cfg.num_envs)
-            log.episodes(rows)
-            episodes += len(rows)
-            recent.extend((r[1], r[2]) for r in rows)
-            sps = cfg.steps_per_chunk / (time.time() - tic)
+                    f"non-finite loss or parameters (seed {', '.join(map(str, bad))}) in the "
+                    f"chunk ending at step {step}; nothing of it was saved (last checkpoint: "
+                    f"{where})")
+            for k, log in enumerate(logs):
+                rows = _episode_rows(out, k, first_step, cfg.num_envs)
+                log.episodes(rows)
+                episodes[k] += len(rows)
+                recent[k].extend((r[1], r[2]) for r in rows)
+            sps = cfg.steps_per_chunk / (time.time() - tic)  # per seed
             bar.update(cfg.steps_per_chunk)
-            bar.set_postfix(sps=f"{sps:,.0f}", episodes=episodes,
-                            success=f"{_mean([s for _, s in recent]):.2f}",
-                            eval=f"{last_eval.get('eval_success', float('nan')):.2f}")
+            bar.set_postfix(sps=f"{sps * len(seeds):,.0f}", episodes=sum(episodes),
+                            success=_spread([_mean([s for _, s in r]) for r in recent]),
+                            eval=_spread([row.get("eval_success", float("nan"))
+                                          for row in last]))
             if (chunk + 1) % cfg.chunks_per_eval == 0 or chunk + 1 == cfg.num_chunks:
-                extra = {"steps_per_s": round(sps, 1), "updates": int(ts.updates),
-                         "env_nonfinite": int(np.sum(out["nonfinite"])),
-                         **{k: float(out[k]) for k in LOSSES}}
-                last_eval = evaluate(step, extra)
-                checkpoint.save(run_dir, step, ts, ts.params.actor, cfg)
+                extras = [{"steps_per_s": round(sps, 1), "updates": int(ts.updates[k]),
+                           "env_nonfinite": int(np.sum(out["nonfinite"][:, k])),
+                           **{key: float(out[key][k]) for key in LOSSES}}
+                          for k in range(len(seeds))]
+                last = evaluate(step, extras)
+                for k, (c, run_dir) in enumerate(zip(configs, run_dirs)):
+                    state = seed_state(ts, k)
+                    checkpoint.save(run_dir, step, state, state.params.actor, c, prune=False)
+                for run_dir in run_dirs:  # every seed holds `step` now
+                    checkpoint.prune_buffers(run_dir, step)
     finally:
         bar.close()
-        log.close()
-    return last_eval
+        for log in logs:
+            log.close()
+    return last
 
 
 def _mean(values) -> float:
     return float(np.mean(values)) if len(values) else float("nan")
+
+
+def _spread(values: list[float]) -> str:
+    """A value, or over several seeds their mean and range: "0.42 [0.30-0.55]"."""
+    if len(values) == 1:
+        return f"{values[0]:.2f}"
+    return f"{np.mean(values):.2f} [{np.min(values):.2f}-{np.max(values):.2f}]"

@@ -24,6 +24,15 @@ APPROACHES = {
     "3DNDRL-D": {"algo": "ddpg", "net": "mlp"},
     "3DNDRL-S": {"algo": "sac", "net": "mlp"},
 }
+# The paper's training sweep (`train.py --paper`): transitions per approach and scenario,
+# navigation task, wind on, chosen from the measured curves of RESULTS.md (each a little
+# past where its evaluation first held >= 90 %; docs/design.md, "The paper's sweep").
+PAPER_BUDGETS = {
+    ("3DDC-D", 1): 600_000, ("3DDC-S", 1): 600_000,
+    ("3DNDRL-D", 1): 600_000, ("3DNDRL-S", 1): 600_000,
+    ("3DDC-D", 2): 2_000_000, ("3DDC-S", 2): 1_500_000,
+    ("3DNDRL-D", 2): 1_000_000, ("3DNDRL-S", 2): 1_000_000,
+}
 _f = option  # short, for the many fields below
 
 
@@ -39,6 +48,9 @@ class TrainConfig:
                              "memoryless LSTM); default 8 for lstm, 1 for mlp")
     burn_in: int | None = _f(None, "steps before each sequence that only warm the LSTM state; "
                              "default 4 for lstm with L > 1, else 0")
+
+    n_step: int = _f(1, "n-step returns: each target sums up to n rewards before it "
+                     "bootstraps (1 = the one-step target of TD3/SAC/DDPG)")
 
     env: EnvConfig = _f(EnvConfig(), "the environment trained in")
 
@@ -101,8 +113,9 @@ class TrainConfig:
 
     @property
     def sample_length(self) -> int:
-        """Steps per replayed sequence: burn-in + L."""
-        return self.burn_in + self.seq_len
+        """Steps per replayed sequence: burn-in + L + (n_step - 1), the last ones only for
+        the n-step targets."""
+        return self.burn_in + self.seq_len + self.n_step - 1
 
     @property
     def steps_per_chunk(self) -> int:
@@ -119,7 +132,7 @@ class TrainConfig:
     def _validate(self) -> None:
         positive = ("total_steps", "num_envs", "chunk_steps", "batch_size", "buffer_size",
                     "policy_delay", "lstm_size", "mlp_hidden", "eval_every", "eval_episodes",
-                    "seq_len")
+                    "seq_len", "n_step")
         for name in positive:
             value = getattr(self, name)
             if not isinstance(value, int) or value <= 0:

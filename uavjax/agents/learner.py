@@ -121,76 +121,99 @@ class Agent:
                key: jax.Array, step: jnp.ndarray):
         """One critic update and, every `policy_delay` steps (td3), an actor + target update.
 
-        `seq` holds (B, burn-in + L) steps. Returns new params, optimiser state and metrics.
+        `seq` holds (B, burn-in + L + n_step - 1) steps. Returns new params, optimiser state
+        and metrics. (The training loop calls `critic_step` and `actor_step` itself, so that
+        the delay stays a real branch under its seed axis' vmap.)
         """
-        cfg = self.config
         k_critic, k_actor = jax.random.split(key)
-        train = jax.tree.map(lambda x: x[:, cfg.burn_in:], seq)  # the steps with a loss
+        params, opt, metrics = self.critic_step(params, opt, seq, k_critic)
+        (params, opt), actor_loss = jax.lax.cond(
+            self.actor_due(step), lambda a: self.actor_step(*a, seq, k_actor),
+            lambda a: (a, jnp.zeros(())), (params, opt))
+        return params, opt, {**metrics, "actor_loss": actor_loss,
+                             "alpha": jnp.exp(params.log_alpha)}
+
+    def actor_due(self, step: jnp.ndarray) -> jnp.ndarray:
+        """Whether critic update number `step` is followed by an actor and target update."""
+        delay = self.config.policy_delay if self.config.algo == "td3" else 1
+        return step % delay == 0
+
+    def critic_step(self, params: AgentParams, opt: AgentOptState, seq: Transition,
+                    key: jax.Array):
+        """One critic update; returns params, optimiser state, {critic_loss, q}."""
         (critic_loss, q), grads = jax.value_and_grad(self._critic_loss, has_aux=True)(
-            params.critic, params, seq, train, k_critic)
+            params.critic, params, seq, key)
         updates, critic_opt = self._critic_opt.update(grads, opt.critic)
         params = params.replace(critic=optax.apply_updates(params.critic, updates))
-        opt = opt.replace(critic=critic_opt)
+        return params, opt.replace(critic=critic_opt), {"critic_loss": critic_loss, "q": q}
 
-        delay = cfg.policy_delay if cfg.algo == "td3" else 1
-
-        def actor_step(args):
-            params, opt = args
-            (actor_loss, log_prob), grads = jax.value_and_grad(self._actor_loss, has_aux=True)(
-                params.actor, params, seq, train, k_actor)
-            updates, actor_opt = self._actor_opt.update(grads, opt.actor)
-            actor = optax.apply_updates(params.actor, updates)
-            log_alpha, alpha_opt = params.log_alpha, opt.alpha
-            if self.stochastic:  # automatic entropy temperature (SAC)
-                alpha_grad = jax.grad(
-                    lambda la: -jnp.mean(la * (log_prob + cfg.target_entropy)))(log_alpha)
-                updates, alpha_opt = self._alpha_opt.update(alpha_grad, opt.alpha)
-                log_alpha = optax.apply_updates(log_alpha, updates)
-            target_critic = optax.incremental_update(params.critic, params.target_critic,
-                                                     cfg.tau)
-            target_actor = (params.target_actor if self.stochastic else
-                            optax.incremental_update(actor, params.target_actor, cfg.tau))
-            params = params.replace(actor=actor, log_alpha=log_alpha, target_actor=target_actor,
-                                    target_critic=target_critic)
-            opt = opt.replace(actor=actor_opt, alpha=alpha_opt)
-            return (params, opt), actor_loss
-
-        def skip(args):
-            return args, jnp.zeros(())
-
-        (params, opt), actor_loss = jax.lax.cond(step % delay == 0, actor_step, skip,
-                                                 (params, opt))
-        metrics = {"critic_loss": critic_loss, "actor_loss": actor_loss, "q": q,
-                   "alpha": jnp.exp(params.log_alpha)}
-        return params, opt, metrics
-
-    def _critic_loss(self, critic_params, params: AgentParams, seq, train, key):
+    def actor_step(self, params: AgentParams, opt: AgentOptState, seq: Transition,
+                   key: jax.Array):
+        """One actor update (and SAC's temperature), then the target networks' step;
+        returns (params, optimiser state), actor loss."""
         cfg = self.config
-        alpha = jnp.exp(params.log_alpha)
+        (actor_loss, log_prob), grads = jax.value_and_grad(self._actor_loss, has_aux=True)(
+            params.actor, params, seq, key)
+        updates, actor_opt = self._actor_opt.update(grads, opt.actor)
+        actor = optax.apply_updates(params.actor, updates)
+        log_alpha, alpha_opt = params.log_alpha, opt.alpha
+        if self.stochastic:  # automatic entropy temperature (SAC)
+            alpha_grad = jax.grad(
+                lambda la: -jnp.mean(la * (log_prob + cfg.target_entropy)))(log_alpha)
+            updates, alpha_opt = self._alpha_opt.update(alpha_grad, opt.alpha)
+            log_alpha = optax.apply_updates(log_alpha, updates)
+        target_critic = optax.incremental_update(params.critic, params.target_critic, cfg.tau)
+        target_actor = (params.target_actor if self.stochastic else
+                        optax.incremental_update(actor, params.target_actor, cfg.tau))
+        params = params.replace(actor=actor, log_alpha=log_alpha, target_actor=target_actor,
+                                target_critic=target_critic)
+        return (params, opt.replace(actor=actor_opt, alpha=alpha_opt)), actor_loss
+
+    def _train_steps(self, seq: Transition) -> Transition:
+        """The L steps of a sampled sequence that carry a loss (after the burn-in)."""
+        cfg = self.config
+        return jax.tree.map(lambda x: x[:, cfg.burn_in:cfg.burn_in + cfg.seq_len], seq)
+
+    def _critic_loss(self, critic_params, params: AgentParams, seq, key):
+        cfg = self.config
+        train = self._train_steps(seq)
+        ret, discount, offset = nstep_targets(seq, cfg.burn_in, cfg.seq_len, cfg.n_step,
+                                              cfg.gamma)
+        after = jax.tree.map(lambda x: x[:, cfg.burn_in:], seq)  # L + n - 1 steps
+        # The observation each step's target bootstraps from: next_obs of the window's last.
+        next_obs = jnp.take_along_axis(after.next_obs, offset[..., None], axis=1)
+        actor = params.actor if self.stochastic else params.target_actor
+        if cfg.net == "lstm":  # the actor's output there needs the episode's history
+            _, next_out = self._unroll(actor, seq)
+            next_out = jnp.take_along_axis(next_out, offset[..., None], axis=1)
+        else:
+            next_out, _ = self.actor.apply(actor, next_obs, ())
         if self.stochastic:
-            _, next_out = self._unroll(params.actor, seq)
             dist = self.distribution
             raw = dist.sample_no_postprocessing(next_out, key)
             next_action = dist.postprocess(raw)
-            entropy_term = -alpha * dist.log_prob(next_out, raw)
+            entropy_term = -jnp.exp(params.log_alpha) * dist.log_prob(next_out, raw)
         else:
-            _, next_out = self._unroll(params.target_actor, seq)
             next_action = jnp.tanh(next_out)
             if cfg.algo == "td3":  # target policy smoothing
                 noise = jnp.clip(cfg.policy_noise * jax.random.normal(key, next_action.shape),
                                  -cfg.noise_clip, cfg.noise_clip)
                 next_action = jnp.clip(next_action + noise, -1.0, 1.0)
             entropy_term = 0.0
-        next_q = jnp.min(self.critic.apply(params.target_critic, train.next_obs, next_action),
+        next_q = jnp.min(self.critic.apply(params.target_critic, next_obs, next_action),
                          axis=-1)
-        target = train.reward + cfg.gamma * (1.0 - train.terminal) * (next_q + entropy_term)
-        target = jax.lax.stop_gradient(target)
+        target = jax.lax.stop_gradient(ret + discount * (next_q + entropy_term))
         q = self.critic.apply(critic_params, train.obs, train.action)
         loss = jnp.mean(jnp.sum(jnp.square(q - target[..., None]), axis=-1))
         return loss, jnp.mean(q)
 
-    def _actor_loss(self, actor_params, params: AgentParams, seq, train, key):
-        out, _ = self._unroll(actor_params, seq)
+    def _actor_loss(self, actor_params, params: AgentParams, seq, key):
+        train = self._train_steps(seq)
+        if self.config.net == "lstm":
+            out, _ = self._unroll(actor_params, seq)
+            out = out[:, :self.config.seq_len]
+        else:
+            out, _ = self.actor.apply(actor_params, train.obs, ())
         if self.stochastic:
             dist = self.distribution
             raw = dist.sample_no_postprocessing(out, key)
@@ -201,6 +224,38 @@ class Agent:
             return jnp.mean(alpha * log_prob - q), jax.lax.stop_gradient(log_prob)
         q = self.critic.apply(params.critic, train.obs, jnp.tanh(out))[..., 0]
         return -jnp.mean(q), jnp.zeros(())
+
+
+def nstep_targets(seq: Transition, burn_in: int, seq_len: int, n: int, gamma: float):
+    """n-step returns of the L = `seq_len` steps after the burn-in of `seq` ((B, burn_in + L
+    + n - 1) steps): (return, discount, offset), each (B, L).
+
+    Step i's target is return + discount * V(next_obs[i + offset]): the rewards of steps
+    i .. i + offset discounted, where offset < n is the first step at or after i that ends
+    its episode (a termination, or the next step starting a new episode: a truncation), else
+    n - 1. discount is gamma ** (offset + 1), and 0 after a termination. n = 1 is the
+    one-step target r + gamma * (1 - terminal) * V(next_obs).
+    """
+    ret = jnp.zeros(seq.reward.shape[:1] + (seq_len,))
+    discount = jnp.ones_like(ret)
+    alive = jnp.ones_like(ret)
+    boot = jnp.zeros_like(ret)
+    offset = jnp.zeros(ret.shape, jnp.int32)
+    for k in range(n):
+        at = slice(burn_in + k, burn_in + k + seq_len)
+        terminal = seq.terminal[:, at]
+        ret = ret + alive * discount * seq.reward[:, at]
+        discount = discount * gamma
+        if k < n - 1:
+            nxt = slice(burn_in + k + 1, burn_in + k + 1 + seq_len)
+            end = jnp.maximum(terminal, seq.first[:, nxt])
+        else:
+            end = jnp.ones_like(terminal)
+        ends_here = alive * end
+        boot = boot + ends_here * discount * (1.0 - terminal)
+        offset = offset + (k * ends_here).astype(jnp.int32)
+        alive = alive * (1.0 - end)
+    return ret, boot, offset + jnp.arange(seq_len)
 
 
 def make_agent(config: TrainConfig, env_config: EnvConfig | None = None) -> Agent:

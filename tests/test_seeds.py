@@ -1,0 +1,142 @@
+"""The seed axis (training.train_group, `train.py --seeds`): seed k of a group starts where
+the one-seed run of seed k starts and follows it as far as floating point allows; a group
+resumes all its seeds, also after a kill between two seeds' checkpoint writes. In the stub
+env (fast)."""
+
+import csv
+import dataclasses
+
+import jax
+import numpy as np
+import pytest
+
+from stub_env import TINY, StubEnv
+from uavjax import checkpoint, training
+
+SEEDS = (3, 0, 5)
+
+
+def rows(path, drop=("wall_s", "steps_per_s")):
+    with open(path) as f:
+        return [{k: v for k, v in r.items() if k not in drop} for r in csv.DictReader(f)]
+
+
+def group(cfg, run_dir, seeds=SEEDS, **kw):
+    return training.train_group(cfg, seeds, run_dir, progress=False, env=StubEnv(cfg.env), **kw)
+
+
+def test_seed_k_of_a_group_starts_as_the_one_seed_run_and_follows_it():
+    cfg = dataclasses.replace(TINY, learning_starts=0).resolve()
+    trainer = training.make_trainer(cfg, StubEnv(cfg.env))
+    both = trainer.init(SEEDS)
+    assert np.shape(both.env_steps) == (len(SEEDS),)
+    alone = [trainer.init(s) for s in SEEDS]
+    for k in range(len(SEEDS)):  # params, envs, buffer, rng: bit for bit
+        for x, y in zip(jax.tree.leaves(training.seed_state(both, k)),
+                        jax.tree.leaves(training.seed_state(alone[k], 0))):
+            np.testing.assert_array_equal(x, y)
+    assert not np.array_equal(both.params.critic["params"]["Dense_0"]["kernel"][0],
+                              both.params.critic["params"]["Dense_0"]["kernel"][1])
+
+    # Two chunks: acting, env steps, replay and 2 x 16 updates per seed.
+    outs_both, outs_alone = [], [[] for _ in SEEDS]
+    for _ in range(2):
+        both, out = trainer.chunk(both)
+        outs_both.append(out)
+        for k in range(len(SEEDS)):
+            alone[k], out = trainer.chunk(alone[k])
+            outs_alone[k].append(out)
+    for k in range(len(SEEDS)):
+        a, b = training.seed_state(both, k), training.seed_state(alone[k], 0)
+        # The first transitions (uniform actions, env physics): the same to float32 rounding
+        # (XLA vectorises 24 envs and 8 envs differently: measured, a few elements 1 ulp off).
+        first = lambda s: jax.tree.map(lambda x: x[:, :8], s.buffer.experience)  # noqa: E731
+        for x, y in zip(jax.tree.leaves(first(a)), jax.tree.leaves(first(b))):
+            np.testing.assert_allclose(x, y, rtol=1e-6, atol=1e-7)
+        # After 32 updates the batched kernels may round differently: close, not equal.
+        for x, y in zip(jax.tree.leaves(a.params), jax.tree.leaves(b.params)):
+            np.testing.assert_allclose(x, y, rtol=1e-3, atol=1e-5)
+        assert int(a.updates) == int(b.updates) == 2 * cfg.chunk_steps - cfg.sample_length + 1
+        for o_both, o_alone in zip(outs_both, outs_alone[k]):
+            np.testing.assert_array_equal(o_both["done"][:, k], o_alone["done"][:, 0])
+            np.testing.assert_allclose(o_both["critic_loss"][k], o_alone["critic_loss"][0],
+                                       rtol=1e-3)
+
+
+def test_group_writes_a_normal_run_per_seed_and_resumes_after_a_kill(tmp_path, monkeypatch):
+    import uavjax
+
+    whole, killed = tmp_path / "whole", tmp_path / "killed"
+    final = group(TINY, whole)
+    assert training.group_seeds(whole) == sorted(SEEDS) and len(final) == len(SEEDS)
+    for s in SEEDS:
+        run = training.seed_dir(whole, s)
+        assert checkpoint.read_config(run).seed == s
+        assert checkpoint.latest_step(run) == TINY.total_steps
+        assert uavjax.load_policy(run).config.seed == s  # a run as any other
+    # A group of one seed is the one-seed run of that seed.
+    training.train(dataclasses.replace(TINY, seed=SEEDS[1]), tmp_path / "alone",
+                   progress=False, env=StubEnv(TINY.env))
+    assert (rows(tmp_path / "alone" / "episodes.csv")
+            == rows(training.seed_dir(whole, SEEDS[1]) / "episodes.csv"))
+
+    real_save = checkpoint.save
+    saves = []
+
+    def save_then_die(run_dir, step, *args, **kw):
+        saves.append((run_dir.name, step))
+        if len(saves) == len(SEEDS) + 2:  # 2nd checkpoint: after the 1st seed's, before the 2nd's
+            raise KeyboardInterrupt
+        real_save(run_dir, step, *args, **kw)
+
+    monkeypatch.setattr(checkpoint, "save", save_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        group(TINY, killed)
+    monkeypatch.setattr(checkpoint, "save", real_save)
+    first, second = TINY.eval_every, 2 * TINY.eval_every
+    latest = [checkpoint.latest_step(training.seed_dir(killed, s)) for s in SEEDS]
+    assert latest == [second, first, first]  # the seeds' checkpoints disagree
+
+    group(TINY, killed, resume=True)
+    for s in SEEDS:
+        a, b = training.seed_dir(whole, s), training.seed_dir(killed, s)
+        for name in ("progress.csv", "episodes.csv"):
+            assert rows(a / name) == rows(b / name), (s, name)
+        template = training.seed_state(training.make_trainer(TINY.resolve(), StubEnv()).init(),
+                                       0)
+        for x, y in zip(jax.tree.leaves(checkpoint.restore_state(a, template)[1]),
+                        jax.tree.leaves(checkpoint.restore_state(b, template)[1])):
+            np.testing.assert_array_equal(x, y)
+
+
+def test_a_group_refuses_repeated_seeds_and_a_taken_directory(tmp_path):
+    with pytest.raises(ValueError, match="distinct"):
+        group(TINY, tmp_path, seeds=(1, 1))
+    cfg = dataclasses.replace(TINY, total_steps=2 * 16 * 8)
+    group(cfg, tmp_path, seeds=(0, 1))
+    with pytest.raises(checkpoint.CheckpointError, match="already holds a run"):
+        group(cfg, tmp_path, seeds=(1, 2))
+
+
+def _conds(jaxpr) -> int:
+    """The `cond` primitives in a jaxpr, nested ones included."""
+    count = 0
+    for eqn in jaxpr.eqns:
+        count += eqn.primitive.name == "cond"
+        for param in eqn.params.values():
+            for sub in param if isinstance(param, (tuple, list)) else (param,):
+                inner = getattr(sub, "jaxpr", None)
+                if inner is not None:
+                    count += _conds(getattr(inner, "jaxpr", inner))
+    return count
+
+
+def test_the_seed_axis_keeps_every_branch_a_branch():
+    """Under vmap a lax.cond on a batched predicate becomes a select that runs both sides.
+    The learning-start switch, TD3's policy delay and the auto-reset stay `cond`s with 3
+    seeds, as with one."""
+    cfg = TINY.resolve()
+    trainer = training.make_trainer(cfg, StubEnv(cfg.env))
+    counts = [_conds(jax.make_jaxpr(trainer._chunk)(trainer.init(list(range(n)))).jaxpr)
+              for n in (1, 3)]
+    assert counts[0] == counts[1] >= 3, counts
