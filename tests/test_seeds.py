@@ -140,3 +140,17 @@ def test_the_seed_axis_keeps_every_branch_a_branch():
     counts = [_conds(jax.make_jaxpr(trainer._chunk)(trainer.init(list(range(n)))).jaxpr)
               for n in (1, 3)]
     assert counts[0] == counts[1] >= 3, counts
+
+
+def test_the_real_env_traces_through_a_group():
+    """The MJX env's state (zero-size leaves included) through the seeds' flat env batch:
+    shapes only (jax.eval_shape traces, compiles nothing)."""
+    from uavjax.agents.config import approach_config
+
+    cfg = approach_config("3DDC-D", num_envs=4, buffer_size=4096, mlp_hidden=32).resolve()
+    trainer = training.make_trainer(cfg)
+    keys = jax.numpy.stack([jax.random.PRNGKey(s) for s in (0, 1)])
+    state = jax.eval_shape(trainer._init, keys)
+    after, out = jax.eval_shape(trainer._chunk, state)
+    assert after.env_state.obs.shape == (2, 4, trainer.agent.obs_size)
+    assert out["done"].shape == (cfg.chunk_steps, 2, 4) and out["finite"].shape == (2,)

@@ -135,7 +135,7 @@ class Trainer:
         """`fn` of the batched training env on (seeds, envs, ...) arguments: the seeds'
         envs flattened into one batch, so that the auto-reset's branch stays one branch."""
         lead = jax.tree.leaves(args)[0].shape[:2]
-        flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), args)
+        flat = jax.tree.map(lambda x: x.reshape((lead[0] * lead[1],) + x.shape[2:]), args)
         return jax.tree.map(lambda x: x.reshape(lead + x.shape[1:]), fn(*flat))
 
     # One jitted chunk ----------------------------------------------------------------------
