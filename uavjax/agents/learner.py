@@ -6,9 +6,10 @@
   entropy temperature towards `target_entropy`, target critic only.
 - ddpg: one critic, target actor and critic, deterministic tanh actor.
 
-Losses are averaged over the L steps after the burn-in of every sampled sequence. Terminal
-steps (arrival, collision) do not bootstrap; truncated ones (time limit) do, from the true
-final observation.
+Losses are averaged over the L steps after the burn-in of every sampled sequence. Targets
+are n-step returns (`n_step`; 1 = the one-step target, `nstep_targets`). Terminal steps
+(arrival, collision) do not bootstrap; truncated ones (time limit) do, from the true final
+observation.
 """
 
 from __future__ import annotations
