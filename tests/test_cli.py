@@ -174,6 +174,7 @@ def test_train_runs_resumes_and_refuses_a_mismatched_resume(tmp_path, capsys):
         train_py.main, [*options, "--run-dir", str(run_dir)], capsys)
 
 
+@pytest.mark.slow
 def test_train_seeds_trains_a_group_and_resume_continues_it(tmp_path, capsys, monkeypatch):
     """`--seeds` through train.py (in the stub env, TINY's sizes): one run directory per
     seed, and `--resume GROUP` continues every seed; `--seeds` with it is refused."""

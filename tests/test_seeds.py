@@ -63,6 +63,7 @@ def test_seed_k_of_a_group_starts_as_the_one_seed_run_and_follows_it():
                                        rtol=1e-3)
 
 
+@pytest.mark.slow
 def test_group_writes_a_normal_run_per_seed_and_resumes_after_a_kill(tmp_path, monkeypatch):
     import uavjax
 

@@ -50,7 +50,8 @@ class TrainConfig:
                              "default 4 for lstm with L > 1, else 0")
 
     n_step: int = _f(1, "n-step returns: each target sums up to n rewards before it "
-                     "bootstraps (1 = the one-step target of TD3/SAC/DDPG)")
+                     "bootstraps (1 = the one-step target of TD3/SAC/DDPG; 3 measured "
+                     "slower for 3DDC-D in scenario 2, RESULTS.md)")
 
     env: EnvConfig = _f(EnvConfig(), "the environment trained in")
 
