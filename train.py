@@ -17,6 +17,7 @@ finished and resuming those that did not; `python eval.py --paper` then finds th
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -138,20 +139,22 @@ def _train(prog: str, config, run_dir: Path, seeds: list[int] | None, resume: bo
     return 0
 
 
-# Options that --paper sets itself.
-_PAPER_SETS = {"algo", "net", "total_steps", "env.scenario", "env.task", "env.wind"}
+# Options that --paper sets itself (and every env.* option: the paper's environment).
+_PAPER_SETS = {"algo", "net", "total_steps"}
 
 
 def _paper(prog: str, args, given: dict) -> int:
     """The paper's sweep, one group of seeds per approach and scenario; the exit code."""
     from uavjax import checkpoint, training
     from uavjax.agents.config import APPROACHES, PAPER_BUDGETS, TrainConfig
+    from uavjax.configtree import diff
 
     if args.approach or args.resume:
         cli.fail(prog, "--paper trains every approach: drop --approach / --resume")
-    fixed = sorted(set(given) & _PAPER_SETS)
+    fixed = sorted(k for k in given if k in _PAPER_SETS or k.startswith("env."))
     if fixed:
-        cli.fail(prog, f"--paper sets {', '.join(fixed)} itself (PAPER_BUDGETS)")
+        cli.fail(prog, f"--paper sets {', '.join(fixed)} itself (the paper's environment, "
+                       "PAPER_BUDGETS)")
     seeds = args.seeds if args.seeds is not None else [given.pop("seed", 0)]
     root = args.run_dir or Path("runs") / "paper-train"
     cli.check_writable_dir(prog, root, "run directory")
@@ -165,6 +168,12 @@ def _paper(prog: str, args, given: dict) -> int:
             for s in seeds:
                 step = checkpoint.latest_step(training.seed_dir(group_dir, s))
                 todo["new" if step is None else "done" if step >= budget else "resume"].append(s)
+            if todo["resume"]:  # a sweep continues with the options it was started with
+                saved = checkpoint.read_config(training.seed_dir(group_dir, todo["resume"][0]))
+                for name, old, new in diff(saved, dataclasses.replace(config, seed=saved.seed)):
+                    if name not in _RESUMABLE:
+                        cli.fail(prog, f"{group_dir} was trained with {name}={old!r}, not "
+                                       f"{new!r}")
             plan.append((approach, scenario, config, group_dir, todo))
     except (ValueError, TypeError, checkpoint.CheckpointError) as err:
         cli.fail(prog, str(err))

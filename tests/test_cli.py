@@ -57,6 +57,7 @@ def one_line_exit_2(main, args, capsys) -> str:
     (["--seeds", "0,1", "--seed", "3"], "--seed and --seeds: give one or the other"),
     (["--paper", "--algo", "td3"], "--paper sets algo itself"),
     (["--paper", "--approach", "3DDC-D"], "--paper trains every approach"),
+    (["--paper", "--no-wind"], "--paper sets env.wind itself"),
 ])
 def test_train_bad_input_is_one_line_and_exit_2(args, message, capsys):
     assert message in one_line_exit_2(train_py.main, args, capsys)
@@ -209,6 +210,10 @@ def test_train_paper_skips_finished_seeds_and_resumes_unfinished_ones(tmp_path, 
              ("3DDC-D-s2", "seed1"): 100_000}
     monkeypatch.setattr(checkpoint, "latest_step",
                         lambda d: steps.get((Path(d).parent.name, Path(d).name)))
+    from uavjax.agents.config import approach_config
+    started = approach_config("3DDC-D", total_steps=2_000_000, num_envs=32, seed=1,
+                              env=EnvConfig(scenario=2)).resolve()
+    monkeypatch.setattr(checkpoint, "read_config", lambda d: started)
     calls = []
     monkeypatch.setattr(train_py, "_train", lambda prog, cfg, group_dir, seeds, resume, _: (
         calls.append((group_dir.name, cfg.algo, cfg.net, cfg.env.scenario, cfg.total_steps,
@@ -222,6 +227,10 @@ def test_train_paper_skips_finished_seeds_and_resumes_unfinished_ones(tmp_path, 
     assert ("3DNDRL-S-s1", "sac", "mlp", 1, 600_000, (0, 1, 2), False, 32) in calls
     assert "3DDC-D scenario 2, 2,000,000 steps: done [0], resume [1], new [2]" in \
         capsys.readouterr().out
+    # A sweep resumes with the options it was started with.
+    assert "was trained with num_envs=32, not 16" in one_line_exit_2(
+        train_py.main, ["--paper", "--seeds", "0,1,2", "--run-dir", str(root),
+                        "--num-envs", "16"], capsys)
 
 
 def test_resume_of_a_corrupt_run_is_one_line(tmp_path, capsys):

@@ -52,6 +52,9 @@ class NonFiniteError(RuntimeError):
 
 @struct.dataclass
 class TrainingState:
+    """One seed's state (what its checkpoint holds); a run stacks its seeds' states on a
+    leading axis (`Trainer.init`, `seed_state`, `stack_states`)."""
+
     params: AgentParams
     opt: AgentOptState
     env_state: Any
