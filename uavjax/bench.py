@@ -37,6 +37,22 @@ def _timed(fn: Callable, *args, repeats: int) -> float:
     return (time.perf_counter() - start) / repeats
 
 
+def _chunk_seconds(trainer, seeds: list[int], chunks: int) -> float:
+    """Seconds per training chunk of `trainer` with these seeds on the seed axis, after two
+    warm-up chunks (compile, then fill the buffer past one sequence)."""
+    import jax
+
+    ts = trainer.init(seeds)
+    for _ in range(2):
+        ts, _ = trainer.chunk(ts)
+    jax.block_until_ready(ts)
+    start = time.perf_counter()
+    for _ in range(chunks):
+        ts, _ = trainer.chunk(ts)
+    jax.block_until_ready(ts)
+    return (time.perf_counter() - start) / chunks
+
+
 def bench_env(num_envs: int, steps: int, scenario: int, repeats: int) -> dict:
     """Control and physics steps per second for `num_envs` envs, and the cost breakdown."""
     import jax
@@ -99,25 +115,14 @@ def bench_learner(algo: str, net: str, num_envs: int, updates_per_step: int,
     """Training throughput of one approach: the chunk with and without its updates."""
     import dataclasses
 
-    import jax
-
     from uavjax import training
     from uavjax.agents.config import TrainConfig
 
     base = TrainConfig(algo=algo, net=net, num_envs=num_envs, learning_starts=0,
                        updates_per_step=updates_per_step).resolve()
-    seconds = {}
-    for u in (updates_per_step, 0):
-        trainer = training.make_trainer(dataclasses.replace(base, updates_per_step=u))
-        ts = trainer.init()
-        for _ in range(2):  # compile, then fill the buffer past one sequence
-            ts, out = trainer.chunk(ts)
-        jax.block_until_ready(ts)
-        start = time.perf_counter()
-        for _ in range(chunks):
-            ts, out = trainer.chunk(ts)
-        jax.block_until_ready(ts)
-        seconds[u] = (time.perf_counter() - start) / chunks
+    seconds = {u: _chunk_seconds(training.make_trainer(
+        dataclasses.replace(base, updates_per_step=u)), [base.seed], chunks)
+        for u in (updates_per_step, 0)}
     steps = base.chunk_steps
     t_all, t_env = seconds[updates_per_step], seconds[0]
     updates = updates_per_step * steps
@@ -134,7 +139,6 @@ def bench_learner(algo: str, net: str, num_envs: int, updates_per_step: int,
 def matmul_peak(n: int, k: int, m: int, repeats: int = 20) -> float:
     """fp32 GFLOP/s of an (n x k) @ (k x m) matmul, jitted."""
     import jax
-    import jax.numpy as jnp
 
     a = jax.random.normal(jax.random.PRNGKey(0), (n, k))
     b = jax.random.normal(jax.random.PRNGKey(1), (k, m))
@@ -171,8 +175,6 @@ def update_flops(algo: str, net: str) -> float:
 
 def bench_seeds(approach: str, seeds: list[int], chunks: int) -> list[dict]:
     """Transitions/s and updates/s of a chunk with S seeds on the seed axis, for each S."""
-    import jax
-
     from uavjax import training
     from uavjax.agents.config import approach_config
 
@@ -180,18 +182,9 @@ def bench_seeds(approach: str, seeds: list[int], chunks: int) -> list[dict]:
     trainer = training.make_trainer(cfg)
     rows = []
     for n in seeds:
-        ts = trainer.init(list(range(n)))
-        for _ in range(2):  # compile, then fill the buffer past one sequence
-            ts, _ = trainer.chunk(ts)
-        jax.block_until_ready(ts)
-        start = time.perf_counter()
-        for _ in range(chunks):
-            ts, _ = trainer.chunk(ts)
-        jax.block_until_ready(ts)
-        dt = (time.perf_counter() - start) / chunks
+        dt = _chunk_seconds(trainer, list(range(n)), chunks)
         rows.append({"seeds": n, "transitions_per_s": n * cfg.steps_per_chunk / dt,
                      "updates_per_s": n * cfg.chunk_steps * cfg.updates_per_step / dt})
-        del ts
     one = rows[0]["transitions_per_s"] / rows[0]["seeds"]
     for row in rows:
         row["vs_one_after_another"] = row["transitions_per_s"] / one
