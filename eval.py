@@ -2,6 +2,7 @@
 
     python eval.py --run-dir runs/3DDC-D-s2-nav [--scenario 2] [--task waypoint] [--trials 100]
     python eval.py --approach bug2 [--scenario 2] [--task nav]
+    python eval.py --run-dir RUN --video [--video-trials 3] [--video-format gif]
     python eval.py --paper [--runs runs] [--run-dir DIR ...] [--out runs/paper]
 
 All trials of an approach are one jitted batched rollout, and every approach sees the same
@@ -15,7 +16,8 @@ seed the run trained longest), and writes tables.md (the paper's Tables 1 and 2,
 beside theirs: the mean over the training seeds with a 95 % interval), results.json (the
 cells and every run's figures), trials/*.csv and one trajectory figure per setting to --out
 (default runs/paper; `--out docs/paper` publishes them in the repository). Existing results
-are never replaced without --overwrite.
+are never replaced without --overwrite. --video also films the first trials of a single
+evaluation (uavjax.video: MuJoCo's offscreen renderer) to <stem>.mp4 (or .gif).
 """
 
 from __future__ import annotations
@@ -47,6 +49,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--overwrite", action="store_true",
                         help="replace results already in the output folder")
     parser.add_argument("--no-figure", action="store_true", help="skip the trajectory PNGs")
+    parser.add_argument("--video", action="store_true",
+                        help="also film the first --video-trials trials (mp4, or gif)")
+    parser.add_argument("--video-trials", type=cli.positive_int, default=3, help="default 3")
+    parser.add_argument("--video-format", choices=("mp4", "gif"), default=None,
+                        help="default mp4 where imageio-ffmpeg is installed (the video "
+                             "extra), else gif")
     parser.add_argument("--paper", action="store_true", help="the whole sweep of the paper")
     parser.add_argument("--runs", type=Path, default=None,
                         help="--paper: folder searched for runs (default runs)")
@@ -67,6 +75,9 @@ def main(argv: list[str] | None = None) -> int:
         if {"scenario", "task"} & set(env) or args.approach is not None:
             cli.fail(parser.prog, "--paper sweeps every approach: use --scenarios and --tasks "
                                   "instead of --scenario, --task and --approach")
+        if args.video:
+            cli.fail(parser.prog, "--video films one evaluation: give --run-dir RUN or "
+                                  "--approach bug2 instead of --paper")
         return paper(parser.prog, args, env)
     if args.runs is not None:
         cli.fail(parser.prog, "--runs goes with --paper")
@@ -116,6 +127,17 @@ def single(prog: str, args, env_fields: dict, run_dir: Path | None) -> int:
     out = args.out or (run_dir / "eval" if run_dir is not None else Path("runs") / protocol.BUG2)
     stem = f"{approach}-s{scenario}-{fields['task']}-seed{args.seed}"
     names = [f"{stem}.{ext}" for ext in ("json", "csv") + (() if args.no_figure else ("png",))]
+    if args.video:
+        from uavjax import video
+
+        if args.video_trials > args.trials:
+            cli.fail(prog, f"--video-trials ({args.video_trials}) exceeds --trials "
+                           f"({args.trials})")
+        fmt = args.video_format or ("mp4" if video.mp4_available() else "gif")
+        if fmt == "mp4" and not video.mp4_available():
+            cli.fail(prog, 'mp4 videos need imageio-ffmpeg: pip install -e ".[video]" (or '
+                           "--video-format gif)")
+        names.append(f"{stem}.{fmt}")
     cli.check_new_output(prog, out, "output folder", args.overwrite, names)
     env = cli.make_env(prog, fields)
     result = _evaluate(prog, env, args, policy, run_dir)
@@ -126,8 +148,29 @@ def single(prog: str, args, env_fields: dict, run_dir: Path | None) -> int:
         written.append(plot.plot_trajectories(
             [(f"{result.approach}, scenario {scenario}, {result.task}", result.stats)],
             env.config, out / f"{stem}.png"))
+    if args.video:
+        written.append(_film(prog, env, args, policy, out / names[-1]))
     print("wrote " + ", ".join(str(p) for p in written))
     return 0
+
+
+def _film(prog: str, env, args, policy, path: Path) -> Path:
+    """The first --video-trials trials of the evaluation set, as flown in it."""
+    import jax
+
+    from uavjax import evaluation, protocol, video
+    from uavjax.baselines import bug2
+
+    if policy is None:
+        fn, init, params = *bug2.make_policy(env), None
+    else:
+        fn, init, params = evaluation.on_obs(policy.apply), policy.initial_carry, policy.params
+    keys = jax.random.split(protocol.trial_key(args.seed), args.trials)[:args.video_trials]
+    rec = video.record(env, fn, init, params, keys)
+    try:
+        return video.write_video(path, video.frames(env, rec), fps=2 / env.dt)
+    except video.RenderError as err:
+        cli.fail(prog, str(err))
 
 
 def paper(prog: str, args, env_fields: dict) -> int:

@@ -2,6 +2,14 @@
 
 import contextlib as _contextlib
 import io as _io
+import os as _os
+import sys as _sys
+
+# Videos (uavjax.video) render offscreen; on a headless Linux machine (no display, no
+# MUJOCO_GL chosen) MuJoCo's renderer needs EGL, which MuJoCo picks at its import.
+if (_sys.platform.startswith("linux") and "MUJOCO_GL" not in _os.environ
+        and not _os.environ.get("DISPLAY") and not _os.environ.get("WAYLAND_DISPLAY")):
+    _os.environ["MUJOCO_GL"] = "egl"
 
 # mujoco.mjx prints "Failed to import warp" on import when the optional (GPU-only) Warp
 # backend is absent; uavjax uses the JAX backend, so that line is only noise.
