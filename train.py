@@ -45,6 +45,12 @@ def _parser() -> tuple[cli.Parser, list[str]]:
     parser.add_argument("--paper", action="store_true",
                         help="the paper's training sweep: every approach, both scenarios")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--devices", type=cli.positive_int, default=None, metavar="N",
+                        help="split the batch over the first N devices (default all: one on "
+                             "a plain CPU; uavjax.sharding)")
+    parser.add_argument("--distributed", action="store_true",
+                        help="multi-host: call jax.distributed.initialize() first (cluster "
+                             "settings from the environment)")
     names = cli.add_config_arguments(parser, TrainConfig, title="training options")
     return parser, names
 
@@ -59,6 +65,10 @@ def main(argv: list[str] | None = None) -> int:
     from uavjax.configtree import diff
 
     given = cli.given_options(args, names)
+    if args.distributed:
+        import jax
+
+        jax.distributed.initialize()
     if args.seeds is not None and "seed" in given:
         cli.fail(prog, "--seed and --seeds: give one or the other")
     if args.paper:
@@ -96,13 +106,25 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, TypeError) as err:  # the config's own one-line checks
         cli.fail(prog, str(err))
     cli.check_writable_dir(prog, run_dir, "run directory")
-    return _train(prog, config, run_dir, seeds, bool(args.resume), not args.no_progress)
+    _check_devices(prog, args.devices, len(seeds or [config.seed]), config.num_envs)
+    return _train(prog, config, run_dir, seeds, bool(args.resume), not args.no_progress,
+                  args.devices)
+
+
+def _check_devices(prog: str, devices: int | None, seeds: int, num_envs: int) -> None:
+    from uavjax import training
+
+    try:
+        training.check_devices(devices, seeds, num_envs)
+    except ValueError as err:
+        cli.fail(prog, str(err))
 
 
 def _train(prog: str, config, run_dir: Path, seeds: list[int] | None, resume: bool,
-           progress: bool) -> int:
+           progress: bool, devices: int | None) -> int:
     """One run (or a group of seeds) to its end; the exit code."""
     import absl.logging
+    import jax
 
     from uavjax import checkpoint, training
 
@@ -110,17 +132,20 @@ def _train(prog: str, config, run_dir: Path, seeds: list[int] | None, resume: bo
     cli.enable_compilation_cache()
     env = config.env
     who = f"seeds {','.join(map(str, seeds))}" if seeds else f"seed {config.seed}"
+    split = devices or len(jax.devices())
     print(f"train.py: {config.algo} ({config.net}), scenario {env.scenario}, {env.task}, "
           f"{'wind' if env.wind else 'no wind'}, {config.num_envs} envs, "
-          f"{config.total_steps:,} steps, {who} -> {run_dir}", flush=True)
+          f"{config.total_steps:,} steps, {who}"
+          f"{f', split over {split} devices' if split > 1 else ''} -> {run_dir}", flush=True)
     start = time.time()
     try:
         if seeds:
             results = training.train_group(config, seeds, run_dir, resume=resume,
-                                           progress=progress)
+                                           progress=progress, devices=devices)
             dirs = [training.seed_dir(run_dir, s) for s in seeds]
         else:
-            results = [training.train(config, run_dir, resume=resume, progress=progress)]
+            results = [training.train(config, run_dir, resume=resume, progress=progress,
+                                      devices=devices)]
             dirs = [run_dir]
     except checkpoint.CheckpointError as err:
         cli.fail(prog, str(err))
@@ -178,13 +203,14 @@ def _paper(prog: str, args, given: dict) -> int:
     except (ValueError, TypeError, checkpoint.CheckpointError) as err:
         cli.fail(prog, str(err))
     for approach, scenario, config, group_dir, todo in plan:
+        _check_devices(prog, args.devices, len(seeds), config.num_envs)
         print(f"train.py --paper: {approach} scenario {scenario}, {config.total_steps:,} "
               f"steps: " + ", ".join(f"{k} {v}" for k, v in todo.items() if v))
     for approach, scenario, config, group_dir, todo in plan:
         for key, resume in (("resume", True), ("new", False)):
             if todo[key]:
                 code = _train(prog, config, group_dir, todo[key], resume,
-                              not args.no_progress)
+                              not args.no_progress, args.devices)
                 if code:
                     return code
     return 0

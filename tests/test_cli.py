@@ -215,7 +215,7 @@ def test_train_paper_skips_finished_seeds_and_resumes_unfinished_ones(tmp_path, 
                               env=EnvConfig(scenario=2)).resolve()
     monkeypatch.setattr(checkpoint, "read_config", lambda d: started)
     calls = []
-    monkeypatch.setattr(train_py, "_train", lambda prog, cfg, group_dir, seeds, resume, _: (
+    monkeypatch.setattr(train_py, "_train", lambda prog, cfg, group_dir, seeds, resume, *_: (
         calls.append((group_dir.name, cfg.algo, cfg.net, cfg.env.scenario, cfg.total_steps,
                       tuple(seeds), resume, cfg.num_envs)) or 0))
     assert train_py.main(["--paper", "--seeds", "0,1,2", "--run-dir", str(root),

@@ -6,10 +6,16 @@ import os as _os
 import sys as _sys
 
 # Videos (uavjax.video) render offscreen; on a headless Linux machine (no display, no
-# MUJOCO_GL chosen) MuJoCo's renderer needs EGL, which MuJoCo picks at its import.
+# MUJOCO_GL chosen) MuJoCo's renderer needs EGL or OSMesa, which MuJoCo picks at its
+# import: the first whose library is installed.
 if (_sys.platform.startswith("linux") and "MUJOCO_GL" not in _os.environ
         and not _os.environ.get("DISPLAY") and not _os.environ.get("WAYLAND_DISPLAY")):
-    _os.environ["MUJOCO_GL"] = "egl"
+    import ctypes.util as _ctypes_util
+
+    for _lib, _backend in (("EGL", "egl"), ("OSMesa", "osmesa")):
+        if _ctypes_util.find_library(_lib):
+            _os.environ["MUJOCO_GL"] = _backend
+            break
 
 # mujoco.mjx prints "Failed to import warp" on import when the optional (GPU-only) Warp
 # backend is absent; uavjax uses the JAX backend, so that line is only noise.

@@ -1,4 +1,4 @@
-"""Benchmarks: `python -m uavjax.bench env|learner [...]`.
+"""Benchmarks: `python -m uavjax.bench env|learner|seeds|devices|policy [...]`.
 
 `env` times the batched environment (vmap + time limit + auto-reset, lidar and wind on,
 random actions) and splits one control step into its parts: the `mjx.step` physics alone,
@@ -12,6 +12,14 @@ matmul peak (measured here, at one update's matmul shape and at a large one).
 
 `seeds` times the training chunk of one approach with 1, 2, 4 seeds on the seed axis
 (`train.py --seeds`) against the same seeds trained one after another.
+
+`devices` times the training chunk on one device and split over all devices
+(uavjax.sharding); on a CPU, force devices with
+`XLA_FLAGS=--xla_force_host_platform_device_count=2` (they share the same cores).
+
+`policy` times one step of the deterministic policy per approach: the jitted JAX policy
+(`load_policy`) against its ONNX export in onnxruntime (python -m uavjax.export), at
+batch 1 (one drone, as on a vehicle) and batch 64.
 """
 
 from __future__ import annotations
@@ -34,6 +42,16 @@ def _timed(fn: Callable, *args, repeats: int) -> float:
     for _ in range(repeats):
         out = fn(*args)
     jax.block_until_ready(out)
+    return (time.perf_counter() - start) / repeats
+
+
+def _latency(fn: Callable, repeats: int) -> float:
+    """Seconds per blocking call of `fn` (after warm-up calls)."""
+    for _ in range(10):
+        fn()
+    start = time.perf_counter()
+    for _ in range(repeats):
+        fn()
     return (time.perf_counter() - start) / repeats
 
 
@@ -191,6 +209,58 @@ def bench_seeds(approach: str, seeds: list[int], chunks: int) -> list[dict]:
     return rows
 
 
+def bench_devices(approach: str, seeds: int, num_envs: int, chunks: int) -> list[dict]:
+    """Transitions/s of the training chunk on one device and split over all of them."""
+    import jax
+
+    from uavjax import training
+    from uavjax.agents.config import approach_config
+
+    cfg = approach_config(approach, learning_starts=0, num_envs=num_envs).resolve()
+    rows = []
+    for devices in sorted({1, len(jax.devices())}):
+        trainer = training.make_trainer(cfg, devices=devices)
+        dt = _chunk_seconds(trainer, list(range(seeds)), chunks)
+        rows.append({"devices": devices, "transitions_per_s": seeds * cfg.steps_per_chunk / dt})
+    for row in rows:
+        row["vs_one_device"] = row["transitions_per_s"] / rows[0]["transitions_per_s"]
+    return rows
+
+
+def bench_policy(approach: str, batches: list[int], repeats: int) -> list[dict]:
+    """Milliseconds per policy step: jitted JAX against onnxruntime (untrained params: the
+    cost depends on the shapes only)."""
+    import jax
+    import numpy as np
+    import onnxruntime
+
+    from uavjax.agents.config import approach_config
+    from uavjax.agents.learner import make_agent
+    from uavjax.export import to_onnx
+    from uavjax.policy import make_policy
+
+    cfg = approach_config(approach).resolve()
+    params, _ = make_agent(cfg).init(jax.random.PRNGKey(0))
+    policy = make_policy(cfg, params.actor)
+    session = onnxruntime.InferenceSession(to_onnx(policy).SerializeToString())
+    names = [i.name for i in session.get_inputs()]
+    rows = []
+    for batch in batches:
+        obs = np.random.default_rng(0).uniform(0, 3, (batch, policy.obs_size))
+        obs = obs.astype(np.float32)
+        carry = policy.initial_carry((batch,))
+        feed = dict(zip(names, [obs] + [np.asarray(c) for c in jax.tree.leaves(carry)]))
+        def jax_step():  # numpy in, numpy out, waited for: what a controller sees
+            action, _ = policy(obs, carry)
+            return np.asarray(action)
+
+        jax_s, onnx_s = (_latency(f, repeats) for f in (jax_step,
+                                                         lambda: session.run(None, feed)))
+        rows.append({"approach": approach, "batch": batch, "jax_ms": 1e3 * jax_s,
+                     "onnx_ms": 1e3 * onnx_s})
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = cli.Parser(prog="python -m uavjax.bench", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="what", required=True)
@@ -213,7 +283,38 @@ def main(argv: list[str] | None = None) -> int:
     seeds_p.add_argument("--seeds", type=cli.positive_int, nargs="+", default=[1, 2, 4],
                          help="seed counts to time (the first is the one-seed baseline)")
     seeds_p.add_argument("--chunks", type=cli.positive_int, default=4)
+    devices_p = sub.add_parser("devices", help="one device against all (uavjax.sharding)")
+    devices_p.add_argument("--approach", default="3DDC-D", choices=sorted(APPROACHES))
+    devices_p.add_argument("--seeds", type=cli.positive_int, default=1)
+    devices_p.add_argument("--num-envs", type=cli.positive_int, default=64)
+    devices_p.add_argument("--chunks", type=cli.positive_int, default=4)
+    policy_p = sub.add_parser("policy", help="policy step latency: JAX against ONNX")
+    policy_p.add_argument("--approach", nargs="+", default=sorted(APPROACHES),
+                          choices=sorted(APPROACHES))
+    policy_p.add_argument("--batch", type=cli.positive_int, nargs="+", default=[1, 64])
+    policy_p.add_argument("--repeats", type=cli.positive_int, default=2000)
     args = parser.parse_args(argv)
+    if args.what == "devices":
+        import jax
+
+        print(f"uavjax devices benchmark: {args.approach}, {args.seeds} seed(s) x "
+              f"{args.num_envs} envs, training defaults, scenario 2; {_machine()}, "
+              f"{len(jax.devices())} devices")
+        for row in bench_devices(args.approach, args.seeds, args.num_envs, args.chunks):
+            print(f"devices {row['devices']}: {row['transitions_per_s']:,.0f} transitions/s "
+                  f"({row['vs_one_device']:.2f}x one device)", flush=True)
+        return 0
+    if args.what == "policy":
+        import onnxruntime
+
+        print(f"uavjax policy benchmark: ms per step, deterministic policy; {_machine()}, "
+              f"onnxruntime {onnxruntime.__version__} (CPU)")
+        for name in args.approach:
+            for row in bench_policy(name, args.batch, args.repeats):
+                ratio = row["jax_ms"] / row["onnx_ms"]
+                print(f"{name:9s} batch {row['batch']:4d}: JAX {row['jax_ms']:.3f} ms, ONNX "
+                      f"{row['onnx_ms']:.3f} ms (JAX / ONNX {ratio:.1f})", flush=True)
+        return 0
     if args.what == "learner":
         return _print_learner(args)
     if args.what == "seeds":

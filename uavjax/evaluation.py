@@ -72,14 +72,17 @@ def summarise(stats: EpisodeStats, ctrl_dt: float, num_targets: int) -> dict[str
 
 def make_rollout(env: UAVNavEnv, policy: RolloutPolicy,
                  init_carry: Callable[[tuple[int, ...]], Any],
-                 num_episodes: int, max_steps: int | None = None, record: bool = False):
-    """A jittable `rollout(params, key) -> EpisodeStats` over `num_episodes` episodes."""
+                 num_episodes: int, max_steps: int | None = None, record: bool = False,
+                 constrain: Callable[[Any], Any] | None = None):
+    """A jittable `rollout(params, key) -> EpisodeStats` over `num_episodes` episodes;
+    `constrain` (uavjax.sharding.episode_constraint) pins the env states' sharding."""
+    pin = constrain or (lambda state: state)
     limit = env.episode_length if max_steps is None else max_steps
     reset, step = jax.vmap(env.reset), jax.vmap(env.step)
     position = jax.vmap(env.position)
 
     def rollout(params, key: jax.Array) -> EpisodeStats:
-        state = reset(jax.random.split(key, num_episodes))
+        state = pin(reset(jax.random.split(key, num_episodes)))
         zeros = jnp.zeros((num_episodes,))
         stats = EpisodeStats(success=zeros, collision=zeros, timeout=zeros,
                              steps=jnp.zeros((num_episodes,), jnp.int32), ret=zeros,
@@ -97,7 +100,7 @@ def make_rollout(env: UAVNavEnv, policy: RolloutPolicy,
         def body(c):
             t, state, carry, done, stats = c
             action, carry = policy(params, state, carry)
-            state = step(state, action)
+            state = pin(step(state, action))
             live = ~done
             m = state.metrics
             f = lambda x: jnp.where(live, x, 0.0)  # noqa: E731

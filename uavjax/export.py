@@ -5,8 +5,9 @@
 The model is the deterministic policy of `load_policy(RUN_DIR)` (the latest checkpoint),
 converted by jax2onnx with a dynamic batch dimension "batch":
 
-- inputs: `obs` (batch, 26) float32 (uavjax.envs.observation, unscaled: the net scales it), and for an LSTM actor its
-  carry as `carry_c`, `carry_h` (batch, 32), zeros at every episode start;
+- inputs: `obs` (batch, 26) float32 (uavjax.envs.observation, the env's unscaled values:
+  the net scales them), and for an LSTM actor its carry as `carry_c`, `carry_h`
+  (batch, 32), zeros at every episode start;
 - outputs: `action` (batch, 3) in [-1, 1] (what `env.step` takes), and for an LSTM actor the
   next carry `next_carry_c`, `next_carry_h`, fed back as the next step's carry.
 

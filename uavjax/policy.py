@@ -48,7 +48,12 @@ def load_policy(run_dir: str | Path) -> Policy:
     config = checkpoint.read_config(run_dir)
     agent = make_agent(config)
     template, _ = jax.eval_shape(agent.init, jax.random.PRNGKey(0))
-    params = checkpoint.restore_policy(run_dir, template.actor)
+    return make_policy(config, checkpoint.restore_policy(run_dir, template.actor))
+
+
+def make_policy(config: TrainConfig, params: Any) -> Policy:
+    """The deterministic policy of a resolved config's actor with these actor params."""
+    agent = make_agent(config)
 
     @jax.jit
     def apply(params, obs, carry):

@@ -21,7 +21,7 @@ import jax
 import numpy as np
 
 import uavjax.envs as envs
-from uavjax import checkpoint, evaluation
+from uavjax import checkpoint, evaluation, sharding
 from uavjax.agents.config import APPROACHES, approach_of
 from uavjax.baselines import bug2
 from uavjax.policy import Policy
@@ -214,7 +214,9 @@ def _rollout(env, trials: int, policy: Policy | None):
             fn, init = bug2.make_policy(env)
         else:
             fn, init = evaluation.on_obs(policy.apply), policy.initial_carry
-        _ROLLOUTS[key] = jax.jit(evaluation.make_rollout(env, fn, init, trials, record=True))
+        _ROLLOUTS[key] = jax.jit(evaluation.make_rollout(  # trials split over the devices
+            env, fn, init, trials, record=True,
+            constrain=sharding.episode_constraint(sharding.make_mesh(), trials)))
     return _ROLLOUTS[key]
 
 

@@ -33,7 +33,7 @@ from flax import struct
 from tqdm import tqdm
 
 import uavjax.envs as envs
-from uavjax import checkpoint, evaluation
+from uavjax import checkpoint, evaluation, sharding
 from uavjax.agents.config import TrainConfig
 from uavjax.agents.learner import Agent, AgentOptState, AgentParams, make_agent
 from uavjax.agents.networks import Carry, reset_carry
@@ -77,6 +77,8 @@ class Trainer:
     env: envs.UAVNavEnv
     """The unwrapped env (a UAVNavEnv, or any env with its interface, as the tests' stub)."""
     agent: Agent
+    mesh: Any = None
+    """A `jax.sharding.Mesh` to split the batch over (uavjax.sharding), or None."""
 
     def __post_init__(self):
         cfg = self.config
@@ -88,7 +90,8 @@ class Trainer:
         # The periodic evaluation of every seed's actor on its own episode set.
         self.evaluate = jax.jit(jax.vmap(evaluation.make_rollout(
             self.env, evaluation.on_obs(self.policy), self.agent.initial_carry,
-            cfg.eval_episodes)))
+            cfg.eval_episodes,
+            constrain=sharding.episode_constraint(self.mesh, cfg.eval_episodes))))
 
     def policy(self, actor_params, obs, carry):
         """Deterministic action (the evaluation policy)."""
@@ -132,7 +135,8 @@ class Trainer:
                            ep_return=jnp.zeros((seeds, cfg.num_envs)))
         # Distinct buffers for every leaf (targets start equal to the online nets), since
         # the chunk donates the whole state.
-        return jax.tree.map(lambda x: jnp.array(x, copy=True), ts)
+        return sharding.constrain_state(self.mesh,
+                                        jax.tree.map(lambda x: jnp.array(x, copy=True), ts))
 
     def _env(self, fn, *args):
         """`fn` of the batched training env on (seeds, envs, ...) arguments: the seeds'
@@ -144,6 +148,7 @@ class Trainer:
     # One jitted chunk ----------------------------------------------------------------------
     def _chunk(self, ts: TrainingState):
         ts, out = jax.lax.scan(self._iteration, ts, None, length=self.config.chunk_steps)
+        ts = sharding.constrain_state(self.mesh, ts)
         learned = out.pop("learned")
         weight = learned / jnp.maximum(learned.sum(), 1.0)
         losses = {k: jnp.einsum("ts,t->s", out.pop(k), weight) for k in LOSSES}
@@ -224,18 +229,21 @@ def stack_states(states: Sequence[Any]) -> Any:
     return jax.tree.map(lambda *xs: jnp.stack(xs), *states)
 
 
-def make_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None) -> Trainer:
-    """Trainer of a resolved config, in `env` (default: the UAVNavEnv of `config.env`)."""
+def make_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None,
+                 devices: int | None = 1) -> Trainer:
+    """Trainer of a resolved config, in `env` (default: the UAVNavEnv of `config.env`),
+    its batch split over `devices` devices (None: all; uavjax.sharding)."""
     env = env if env is not None else envs.UAVNavEnv(config.env)
-    return Trainer(config=config, env=env, agent=make_agent(config, env.config))
+    return Trainer(config=config, env=env, agent=make_agent(config, env.config),
+                   mesh=sharding.make_mesh(devices))
 
 
 @functools.lru_cache(maxsize=8)
-def _trainer(config: TrainConfig, env: envs.UAVNavEnv | None) -> Trainer:
+def _trainer(config: TrainConfig, env: envs.UAVNavEnv | None, devices: int | None) -> Trainer:
     """The trainers of `train`, kept by config less its seed, length and evaluation period
     (the trainer takes the seed as an argument; the others are the Python loop's): runs of
     one shape in one process (a resume, other seeds, the tests) compile once."""
-    return make_trainer(config, env)
+    return make_trainer(config, env, devices)
 
 
 def _episode_rows(out: dict, seed: int, first_step: int, num_envs: int) -> list[tuple]:
@@ -251,21 +259,24 @@ def _episode_rows(out: dict, seed: int, first_step: int, num_envs: int) -> list[
 
 
 def train(config: TrainConfig, run_dir: str | Path, resume: bool = False,
-          progress: bool = True, env: envs.UAVNavEnv | None = None) -> dict:
+          progress: bool = True, env: envs.UAVNavEnv | None = None,
+          devices: int | None = None) -> dict:
     """Train (or, with `resume`, continue) the run of `config.seed` in `run_dir`; returns
     the last eval row.
 
     Raises checkpoint.CheckpointError for a missing/mismatched checkpoint or an unusable
     run directory, checkpoint.CheckpointWriteError when a checkpoint cannot be written,
     and NonFiniteError when losses or parameters stop being finite. `env` replaces the
-    config's UAVNavEnv (the tests train in a stub env).
+    config's UAVNavEnv (the tests train in a stub env). `devices`: how many devices the
+    batch is split over (default all; uavjax.sharding), ValueError when it cannot be.
     """
-    return _run(config.resolve(), [config.seed], [Path(run_dir)], resume, progress, env)[0]
+    return _run(config.resolve(), [config.seed], [Path(run_dir)], resume, progress, env,
+                devices)[0]
 
 
 def train_group(config: TrainConfig, seeds: Sequence[int], group_dir: str | Path,
                 resume: bool = False, progress: bool = True,
-                env: envs.UAVNavEnv | None = None) -> list[dict]:
+                env: envs.UAVNavEnv | None = None, devices: int | None = None) -> list[dict]:
     """Train one independent agent per seed of `seeds` in one process (their chunks and
     evaluations vmapped over a leading seed axis), each into the normal run directory
     `group_dir/seed<S>/`; `resume` continues every seed from the newest checkpoint that all
@@ -275,7 +286,7 @@ def train_group(config: TrainConfig, seeds: Sequence[int], group_dir: str | Path
         raise ValueError(f"seeds must be distinct and at least one, got {seeds}")
     group_dir = Path(group_dir)
     return _run(config.resolve(), seeds, [seed_dir(group_dir, s) for s in seeds], resume,
-                progress, env)
+                progress, env, devices)
 
 
 def seed_dir(group_dir: str | Path, seed: int) -> Path:
@@ -292,8 +303,16 @@ def group_seeds(group_dir: str | Path) -> list[int]:
     return sorted(found)
 
 
+def check_devices(devices: int | None, seeds: int, num_envs: int) -> None:
+    """ValueError (one line) unless `seeds` x `num_envs` can be split over `devices`."""
+    mesh = sharding.make_mesh(devices)
+    if mesh is not None:
+        sharding.split_axis(mesh, seeds, num_envs)
+
+
 def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
-         progress: bool, env: envs.UAVNavEnv | None) -> list[dict]:
+         progress: bool, env: envs.UAVNavEnv | None, devices: int | None) -> list[dict]:
+    check_devices(devices, len(seeds), cfg.num_envs)
     configs = [dataclasses.replace(cfg, seed=s) for s in seeds]
     resume_step = None
     if resume:
@@ -312,7 +331,8 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
         except OSError as err:
             raise checkpoint.CheckpointError(f"run directory {run_dir} is unusable "
                                              f"({err.strerror})") from None
-    trainer = _trainer(dataclasses.replace(cfg, seed=0, total_steps=1, eval_every=1), env)
+    trainer = _trainer(dataclasses.replace(cfg, seed=0, total_steps=1, eval_every=1), env,
+                       devices)
     ts = trainer.init(seeds)
     eval_keys = trainer.eval_keys(seeds)
     if resume:
@@ -322,7 +342,7 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
             checkpoint.discard_after(run_dir, resume_step)  # a seed saved past the others
             states.append(checkpoint.restore_state(run_dir, seed_state(ts, k), report=note,
                                                    step=resume_step)[1])
-        ts = stack_states(states)
+        ts = sharding.place_state(trainer.mesh, stack_states(states))
     start_chunk = (resume_step or 0) // cfg.steps_per_chunk
     logs = []
     for c, run_dir in zip(configs, run_dirs):
@@ -338,7 +358,7 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
     start = time.time() - last[0].get("wall_s", 0.0)  # wall clock goes on across resumes
 
     def evaluate(step: int, extras: list[dict]) -> list[dict]:
-        stats = jax.device_get(trainer.evaluate(ts.params.actor, eval_keys))
+        stats = sharding.fetch(trainer.evaluate(ts.params.actor, eval_keys))
         rows = []
         for k, log in enumerate(logs):
             ev = evaluation.summarise(seed_state(stats, k), trainer.env.dt,
@@ -360,7 +380,7 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
         for chunk in range(start_chunk, cfg.num_chunks):
             tic = time.time()
             ts, out = trainer.chunk(ts)
-            out = jax.device_get(out)
+            out = sharding.fetch(out)
             first_step = chunk * cfg.steps_per_chunk
             step = first_step + cfg.steps_per_chunk
             bad = [s for s, ok in zip(seeds, out["finite"]) if not ok]

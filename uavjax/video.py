@@ -9,8 +9,8 @@ MP4 (imageio-ffmpeg, the `video` extra) or a GIF (Pillow). `python eval.py --run
 --video` (and `--approach bug2 --video`) films the first trials of the evaluation set.
 
 Headless machines need an offscreen OpenGL, chosen by `MUJOCO_GL` before MuJoCo is imported:
-`import uavjax` sets `MUJOCO_GL=egl` on Linux when neither a display nor MUJOCO_GL is set
-(`MUJOCO_GL=osmesa` where EGL is missing).
+`import uavjax` sets `MUJOCO_GL` to `egl` or `osmesa` (whichever library is installed) on
+Linux when neither a display nor MUJOCO_GL is set.
 """
 
 from __future__ import annotations

@@ -33,5 +33,6 @@ def make_gymnasium(scenario: int = 2, task: str = "nav", wind: bool = True, **ov
 
 __all__ = [
     "SCENARIOS", "TASKS", "WAYPOINTS", "AutoResetWrapper", "EnvConfig", "State", "UAVNavEnv",
-    "make", "make_config", "make_gymnasium", "make_gymnasium_vec", "observation_names", "wrap_for_training",
+    "make", "make_config", "make_gymnasium", "make_gymnasium_vec", "observation_names",
+    "wrap_for_training",
 ]

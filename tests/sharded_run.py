@@ -1,0 +1,93 @@
+"""Run by tests/test_sharding.py in a subprocess with two forced CPU devices
+(XLA_FLAGS=--xla_force_host_platform_device_count=2): the same training chunks and
+evaluation on one device and split over two, and how far apart they end. Prints JSON."""
+
+import dataclasses
+import json
+import sys
+
+import jax
+import numpy as np
+
+from stub_env import TINY, StubEnv
+from uavjax import sharding, training
+
+
+def max_diff(a, b) -> float:
+    return max(float(np.max(np.abs(np.asarray(x, np.float64) - np.asarray(y, np.float64))))
+               if np.size(x) else 0.0 for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+
+
+def compare(seeds, env, cfg, chunks):
+    one = training.make_trainer(cfg, env, devices=1)
+    two = training.make_trainer(cfg, env, devices=2)
+    a, b = one.init(seeds), two.init(seeds)
+    report = {"init": max_diff(a, b), "split_axis": sharding.split_axis(two.mesh, len(seeds),
+                                                                         cfg.num_envs)}
+    shards = {len(x.sharding.device_set) for x in jax.tree.leaves(b.env_state) if x.size}
+    report["env_state_devices"] = sorted(shards)
+    report["obs_shard_shape"] = list(b.env_state.obs.addressable_shards[0].data.shape)
+    for _ in range(chunks):
+        a, out_a = one.chunk(a)
+        b, out_b = two.chunk(b)
+    report["params"] = max_diff(a.params, b.params)
+    report["params_scale"] = max(float(np.max(np.abs(x))) for x in jax.tree.leaves(a.params))
+    report["obs"] = max_diff(a.env_state.obs, b.env_state.obs)
+    report["done_equal"] = bool(np.array_equal(out_a["done"], out_b["done"]))
+    report["learned"] = float(out_a["learned"])
+    report["sharded_after"] = len(b.env_state.obs.sharding.device_set)
+    ev_a = one.evaluate(a.params.actor, one.eval_keys(seeds))
+    ev_b = two.evaluate(b.params.actor, two.eval_keys(seeds))
+    report["eval_return"] = max_diff(ev_a.ret, ev_b.ret)
+    report["eval_success_equal"] = bool(np.array_equal(ev_a.success, ev_b.success))
+    return report
+
+
+def train_and_resume(env, cfg) -> dict:
+    """train() on one device against train() split over two, stopped halfway and resumed
+    (the restored state is placed on the mesh again): their progress.csv."""
+    import csv
+    import tempfile
+    from pathlib import Path
+
+    def rows(run_dir):
+        with open(run_dir / "progress.csv") as f:
+            return [{k: v for k, v in r.items() if k not in ("wall_s", "steps_per_s")}
+                    for r in csv.DictReader(f)]
+
+    root = Path(tempfile.mkdtemp())
+    training.train(cfg, root / "one", progress=False, env=env, devices=1)
+    half = dataclasses.replace(cfg, total_steps=cfg.total_steps // 2)
+    training.train(half, root / "two", progress=False, env=env, devices=2)
+    training.train(cfg, root / "two", resume=True, progress=False, env=env, devices=2)
+    one, two = rows(root / "one"), rows(root / "two")
+    success = [(a["eval_success"], b["eval_success"]) for a, b in zip(one, two)]
+    return {"rows": [len(one), len(two)], "eval_success": success,
+            "steps": [r["step"] for r in two]}
+
+
+def main(real: bool) -> None:
+    assert len(jax.devices()) == 2, jax.devices()
+    out = {}
+    if real:
+        from conftest import NEAR
+        import uavjax.envs as envs
+
+        cfg = dataclasses.replace(TINY, env=NEAR, learning_starts=0).resolve()
+        env = envs.UAVNavEnv(cfg.env)
+        out["envs"] = compare([0], env, cfg, chunks=2)
+    else:
+        cfg = dataclasses.replace(TINY, learning_starts=0).resolve()
+        env = StubEnv(cfg.env)
+        out["envs"] = compare([0], env, cfg, chunks=3)  # one seed: its 8 envs split
+        out["seeds"] = compare([0, 1], env, cfg, chunks=3)  # two seeds: one per device
+        out["train"] = train_and_resume(env, cfg)
+    try:
+        training.check_devices(2, 3, 9)
+    except ValueError as err:
+        out["refused"] = str(err)
+    print("RESULT " + json.dumps(out))
+
+
+if __name__ == "__main__":
+    main(real="--real" in sys.argv)
