@@ -4,6 +4,7 @@
     python eval.py --approach bug2 [--scenario 2] [--task nav]
     python eval.py --run-dir RUN --video [--video-trials 3] [--video-format gif]
     python eval.py --paper [--runs runs] [--run-dir DIR ...] [--out runs/paper]
+    python eval.py --held-out [--run-dir DIR ...] [--trials 100] [--out runs/held-out]
 
 All trials of an approach are one jitted batched rollout, and every approach sees the same
 seeded targets and wind (--seed picks the set). One evaluation prints its table and writes
@@ -18,6 +19,11 @@ cells and every run's figures), trials/*.csv and one trajectory figure per setti
 (default runs/paper; `--out docs/paper` publishes them in the repository). Existing results
 are never replaced without --overwrite. --video also films the first trials of a single
 evaluation (uavjax.video: MuJoCo's offscreen renderer) to <stem>.mp4 (or .gif).
+
+--scenario random flies random worlds drawn from the held-out world ids (uavjax.envs.worlds:
+training never draws them), one per trial; --held-out flies BUG2 and every --run-dir on the
+same held-out worlds and writes held-out.md (their table), results.json, trials/, the maps of
+the first trials and success against the obstacle count (default runs/held-out).
 """
 
 from __future__ import annotations
@@ -29,8 +35,10 @@ from uavjax import cli
 
 BUG2_NAMES = ("bug2", "3DBUG2")
 PAPER_OUT = Path("runs") / "paper"
-# The environment options of an evaluation; every other EnvConfig field is the paper's.
-ENV_OPTIONS = ("scenario", "task", "wind", "episode_length")
+HELD_OUT = Path("runs") / "held-out"
+# The environment options of an evaluation; every other EnvConfig field is the paper's (and
+# in random worlds the default layout family, from the held-out world ids).
+ENV_OPTIONS = ("scenario", "task", "wind", "episode_length", "num_pillars", "num_boxes")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -56,6 +64,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="default mp4 where imageio-ffmpeg is installed (the video "
                              "extra), else gif")
     parser.add_argument("--paper", action="store_true", help="the whole sweep of the paper")
+    parser.add_argument("--held-out", action="store_true",
+                        help="BUG2 and every --run-dir on the same held-out random worlds")
     parser.add_argument("--runs", type=Path, default=None,
                         help="--paper: folder searched for runs (default runs)")
     parser.add_argument("--scenarios", type=int, nargs="+", choices=(1, 2), default=(1, 2),
@@ -71,6 +81,16 @@ def main(argv: list[str] | None = None) -> int:
     for run_dir in args.run_dir:
         if not run_dir.is_dir():
             cli.fail(parser.prog, f"run directory not found: {run_dir}")
+    if env.get("scenario") == "random":
+        env["held_out_worlds"] = True  # never a layout that training could have drawn
+    elif {"num_pillars", "num_boxes"} & set(env):
+        cli.fail(parser.prog, "--num-pillars and --num-boxes go with --scenario random")
+    if args.held_out:
+        if args.paper or args.video or args.approach is not None or "scenario" in env:
+            cli.fail(parser.prog, "--held-out flies BUG2 and the --run-dirs in random worlds: "
+                                  "drop --paper, --video, --approach and --scenario")
+        return held_out(parser.prog, args, env | {"scenario": "random",
+                                                  "held_out_worlds": True})
     if args.paper:
         if {"scenario", "task"} & set(env) or args.approach is not None:
             cli.fail(parser.prog, "--paper sweeps every approach: use --scenarios and --tasks "
@@ -127,6 +147,8 @@ def single(prog: str, args, env_fields: dict, run_dir: Path | None) -> int:
     out = args.out or (run_dir / "eval" if run_dir is not None else Path("runs") / protocol.BUG2)
     stem = f"{approach}-s{scenario}-{fields['task']}-seed{args.seed}"
     names = [f"{stem}.{ext}" for ext in ("json", "csv") + (() if args.no_figure else ("png",))]
+    if scenario == "random" and not args.no_figure:
+        names.append(f"{stem}-obstacles.png")
     if args.video:
         from uavjax import video
 
@@ -148,6 +170,8 @@ def single(prog: str, args, env_fields: dict, run_dir: Path | None) -> int:
         written.append(plot.plot_trajectories(
             [(f"{result.approach}, scenario {scenario}, {result.task}", result.stats)],
             env.config, out / f"{stem}.png"))
+        if scenario == "random":
+            written.append(plot.plot_obstacle_success([result], out / f"{stem}-obstacles.png"))
     if args.video:
         written.append(_film(prog, env, args, policy, out / names[-1]))
     print("wrote " + ", ".join(str(p) for p in written))
@@ -171,6 +195,39 @@ def _film(prog: str, env, args, policy, path: Path) -> Path:
         return video.write_video(path, video.frames(env, rec), fps=2 / env.dt)
     except video.RenderError as err:
         cli.fail(prog, str(err))
+
+
+def held_out(prog: str, args, env_fields: dict) -> int:
+    """BUG2 and every --run-dir on the same held-out random worlds, side by side."""
+    from uavjax import plot, protocol
+
+    out = args.out or HELD_OUT
+    cli.check_new_output(prog, out, "output folder", args.overwrite)
+    env = cli.make_env(prog, {"task": "nav"} | env_fields)
+    entries = [(None, None)] + [(_load(prog, d), d) for d in args.run_dir]
+    results = []
+    for policy, run_dir in entries:
+        r = _evaluate(prog, env, args, policy, run_dir)
+        m = r.metrics
+        name = r.approach + ("" if run_dir is None else f" ({run_dir})")
+        print(f"{name}: success {100 * m['success']:.0f} %, {m['n_collision']} collisions, "
+              f"{m['n_timeout']} time-outs ({r.wall_s} s)", flush=True)
+        stem = r.approach + ("" if r.train_seed is None else f"-seed{r.train_seed}")
+        protocol.write_trials(r, out / "trials" / f"{stem}.csv", env.dt)
+        results.append(r)
+    protocol.write_json(results, out / "results.json")
+    table = protocol.held_out_table(results)
+    (out / "held-out.md").write_text(
+        f"Held-out random worlds: evaluation seed {args.seed}, {args.trials} trials (one world "
+        f"each), wind {'on' if env.config.wind else 'off'}; `python eval.py --held-out` at "
+        f"commit {protocol.commit()}.\n\n" + table)
+    print(table)
+    if not args.no_figure:
+        panels = [(r.approach, r.stats) for r in results]
+        plot.plot_trajectories(panels, env.config, out / "worlds.png")
+        plot.plot_obstacle_success(results, out / "obstacles.png")
+    print(f"wrote {out / 'held-out.md'}, {out / 'results.json'}, trials/ and figures in {out}")
+    return 0
 
 
 def paper(prog: str, args, env_fields: dict) -> int:

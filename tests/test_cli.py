@@ -37,7 +37,7 @@ def one_line_exit_2(main, args, capsys) -> str:
 
 @pytest.mark.parametrize("args, message", [
     (["--algo", "ppo"], "invalid choice: 'ppo'"),
-    (["--scenario", "3"], "invalid choice: 3"),
+    (["--scenario", "3"], "invalid choice: '3'"),
     (["--task", "race"], "invalid choice: 'race'"),
     (["--num-envs", "0"], "num_envs must be a positive integer, got 0"),
     (["--total-steps", "lots"], "expected an integer, got 'lots'"),

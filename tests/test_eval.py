@@ -207,3 +207,27 @@ def test_bad_runs_are_one_line_and_exit_2(make, args, message, tmp_path, capsys)
     assert exit_.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
+
+
+@pytest.mark.slow
+def test_held_out_worlds_side_by_side_with_bug2(tmp_path):
+    run = fake_run(tmp_path / "run", env={"scenario": 2})
+    out = tmp_path / "held"
+    assert eval_py.main(["--held-out", "--run-dir", str(run), "--trials", "6",
+                         "--episode-length", "30", "--out", str(out)]) == 0
+    data = json.loads((out / "results.json").read_text())
+    assert [r["approach"] for r in data] == ["3DBUG2", "3DDC-D"]
+    trials = [read_csv(out / "trials" / f"{n}.csv") for n in ("3DBUG2", "3DDC-D-seed0")]
+    worlds_flown = [[int(r["world"]) for r in t] for t in trials]
+    assert worlds_flown[0] == worlds_flown[1]  # the same worlds for both
+    assert min(worlds_flown[0]) >= 2 ** 30  # held out: training draws ids below 2^30
+    for r, t in zip(data, trials):
+        by = r["metrics"]["trials_by_obstacles"]
+        assert sum(by.values()) == 6
+        counts = sorted({int(x["obstacles"]) for x in t})
+        assert sorted(int(k) for k in by) == counts
+    table = (out / "held-out.md").read_text()
+    assert "3DBUG2" in table and "3DDC-D" in table and "obst." in table
+    assert (out / "worlds.png").stat().st_size > 0 and (out / "obstacles.png").stat().st_size
+    with pytest.raises(SystemExit):  # results are never replaced silently
+        eval_py.main(["--held-out", "--trials", "6", "--out", str(out)])

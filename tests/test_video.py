@@ -82,3 +82,23 @@ def test_video_bad_inputs(argv, match, capsys):
     with pytest.raises(SystemExit) as e:
         eval_py.main(argv)
     assert e.value.code == 2 and match in capsys.readouterr().err
+
+
+def test_a_random_worlds_obstacles_are_drawn_per_trial():
+    import jax
+
+    import uavjax.envs as envs
+    from uavjax.baselines import bug2
+
+    def pillar_pixels(num_pillars):
+        env = envs.make(scenario="random", wind=False, episode_length=2,
+                        num_pillars=num_pillars, pillar_radius=(0.8, 0.8))
+        fn, init = bug2.make_policy(env)
+        rec = video.record(env, fn, init, None, jax.random.split(jax.random.PRNGKey(0), 1))
+        image = next(video.frames(env, rec, height=120, width=160, hold=0)).astype(int)
+        r, g, b = image[..., 0], image[..., 1], image[..., 2]
+        brown = (r > 90) & (r - b > 50) & (g < 0.85 * r)  # the pillars' material, lit
+        return int(brown.sum())
+
+    with_pillars, without = pillar_pixels((8, 8)), pillar_pixels((0, 0))  # (rays look alike)
+    assert with_pillars > 2 * without and with_pillars - without > 500

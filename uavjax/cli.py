@@ -113,7 +113,7 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type,
         elif typing.get_origin(hint) is tuple:
             kw.update(type=finite_float, nargs=len(typing.get_args(hint)), metavar="X")
         elif choices is not None:
-            kw.update(choices=choices, type=type(choices[0]))
+            kw.update(choices=choices, type=_choice(choices))
         else:
             kw["type"] = {int: integer, float: finite_float}.get(hint, str)
         if default is not None:
@@ -121,6 +121,17 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type,
         group.add_argument(flag(f.name), help=help_text, **kw)
         added.append(f.name)
     return added
+
+
+def _choice(choices: tuple):
+    """Text -> the choice it names (choices may mix types: scenario 1, 2 or "random")."""
+    def parse(text: str):
+        for c in choices:
+            if str(c) == text:
+                return c
+        return text  # argparse then reports the invalid choice
+
+    return parse
 
 
 def _shown(value: Any) -> str:

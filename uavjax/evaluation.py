@@ -49,6 +49,8 @@ class EpisodeStats:
     """(num_episodes, 3): the (first) target."""
     path: jnp.ndarray | None = None
     """With `record=True`: (max_steps + 1, num_episodes, 3) positions, NaN after the end."""
+    layout: Any = None
+    """In a random world: each episode's obstacles (uavjax.envs.worlds.Layout, batched)."""
 
 
 def summarise(stats: EpisodeStats, ctrl_dt: float, num_targets: int) -> dict[str, float]:
@@ -87,7 +89,8 @@ def make_rollout(env: UAVNavEnv, policy: RolloutPolicy,
         stats = EpisodeStats(success=zeros, collision=zeros, timeout=zeros,
                              steps=jnp.zeros((num_episodes,), jnp.int32), ret=zeros,
                              waypoints=zeros, distance=state.metrics["distance"],
-                             nonfinite=zeros, target=state.info["target"])
+                             nonfinite=zeros, target=state.info["target"],
+                             layout=state.info.get("layout"))
         if record:
             path = jnp.full((limit + 1, num_episodes, 3), jnp.nan)
             stats = stats.replace(path=path.at[0].set(position(state.pipeline_state)))

@@ -103,7 +103,87 @@ OUTCOME_COLOURS = (("success", "tab:green"), ("collision", "tab:red"), ("timeout
 
 
 def plot_trajectories(panels: list[tuple[str, object]], env_config, out: Path) -> Path:
+    """The trajectory figure; in random worlds one map per trial (`world_figure`)."""
+    if panels and panels[0][1].layout is not None:
+        return save(world_figure(panels, env_config), out, dpi=90)
     return save(trajectory_figure(panels, env_config), out, dpi=90)
+
+
+def draw_obstacles(ax, layout, k: int, colour: str = "0.5") -> None:
+    """Trial k's obstacles seen from above: pillars as discs, boxes as squares."""
+    from uavjax.envs import worlds
+
+    theta = np.linspace(0, 2 * np.pi, 40)
+    xy, size = np.asarray(layout.xy[k]), np.asarray(layout.size[k])
+    for i in np.flatnonzero(np.asarray(layout.active[k])):
+        (cx, cy), r = xy[i], size[i]
+        if worlds.is_box()[i]:
+            ax.fill(cx + r * np.array([-1, 1, 1, -1]), cy + r * np.array([-1, -1, 1, 1]),
+                    color=colour, alpha=0.6)
+        else:
+            ax.fill(cx + r * np.cos(theta), cy + r * np.sin(theta), color=colour, alpha=0.6)
+
+
+def world_figure(panels: list[tuple[str, object]], env_config, trials: int = 4):
+    """Random worlds: the first `trials` trials (rows) of every approach (columns) seen
+    from above, each with its own obstacles, path (coloured by outcome), start and target."""
+    from uavjax.envs import worlds
+
+    plt = _pyplot()
+    cols = len(panels)
+    rows = min(trials, len(np.asarray(panels[0][1].success)))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.2 * rows), squeeze=False)
+    sq = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * ARENA
+    for c, (title, stats) in enumerate(panels):
+        path = np.asarray(stats.path)
+        for k in range(rows):
+            ax = axes[k, c]
+            ax.plot(sq[:, 0], sq[:, 1], color="0.3", lw=1.0)
+            draw_obstacles(ax, stats.layout, k)
+            outcome = next((colour for key, colour in OUTCOME_COLOURS
+                            if np.asarray(getattr(stats, key))[k] > 0), "k")
+            p = path[:, k]
+            p = p[np.isfinite(p[:, 0])]
+            ax.plot(p[:, 0], p[:, 1], color=outcome, lw=1.0)
+            ax.scatter(p[0, 0], p[0, 1], marker="o", color="tab:blue", s=20, zorder=3)
+            ax.scatter(*np.asarray(stats.target)[k, :2], marker="x", color="k", s=25)
+            n = int(worlds.count(stats.layout)[k])
+            world = int(np.asarray(stats.layout.world)[k])
+            ax.set_title((f"{title}\n" if k == 0 else "") + f"world {world}, {n} obstacles",
+                         fontsize=8)
+            ax.set(xlim=(-5.2, 5.2), ylim=(-5.2, 5.2), xticks=[], yticks=[])
+            ax.set_aspect("equal")
+    handles = [plt.Line2D([], [], color=c, label=k) for k, c in OUTCOME_COLOURS]
+    handles += [plt.Line2D([], [], color="tab:blue", marker="o", ls="", label="start"),
+                plt.Line2D([], [], color="k", marker="x", ls="", label="target")]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles) if cols > 1 else 3,
+               fontsize=8)
+    fig.tight_layout(rect=(0, 0.05 if cols > 1 else 0.07, 1, 1))
+    return fig
+
+
+def plot_obstacle_success(results: list, out: Path) -> Path:
+    """Success against the obstacle count of the world, one line per approach (the
+    `success_by_obstacles` of each evaluation's metrics), with 95 % Wilson intervals."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    for r in results:
+        by = r.metrics["success_by_obstacles"]
+        n = r.metrics["trials_by_obstacles"]
+        ks = sorted(by)
+        p = np.array([by[k] for k in ks])
+        m = np.array([n[k] for k in ks], float)
+        z = 1.96  # Wilson score interval
+        centre = (p + z * z / (2 * m)) / (1 + z * z / m)
+        half = z * np.sqrt(p * (1 - p) / m + z * z / (4 * m * m)) / (1 + z * z / m)
+        ax.errorbar(ks, p, yerr=[p - (centre - half), (centre + half) - p], marker="o",
+                    capsize=3, label=f"{r.approach} ({100 * r.metrics['success']:.0f} %)")
+    ax.set(xlabel="obstacles in the world", ylabel="success", ylim=(-0.02, 1.02))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"held-out random worlds, {results[0].trials} trials", fontsize=9)
+    fig.tight_layout()
+    return save(fig, out)
 
 
 def trajectory_figure(panels: list[tuple[str, object]], env_config):

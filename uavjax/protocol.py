@@ -24,6 +24,7 @@ import uavjax.envs as envs
 from uavjax import checkpoint, evaluation, sharding
 from uavjax.agents.config import APPROACHES, approach_of
 from uavjax.baselines import bug2
+from uavjax.envs import worlds
 from uavjax.policy import Policy
 
 BUG2 = "3DBUG2"
@@ -109,6 +110,11 @@ def metrics(stats: evaluation.EpisodeStats, ctrl_dt: float, num_targets: int) ->
     m["time_success_std"] = float(time[success].std()) if success.any() else float("nan")
     for key in ("success", "collision", "timeout"):
         m[f"n_{key}"] = int((np.asarray(getattr(stats, key)) > 0).sum())
+    if stats.layout is not None:  # random worlds: success by obstacle count
+        n = np.asarray(worlds.count(stats.layout))
+        m["success_by_obstacles"] = {int(k): float(success[n == k].mean())
+                                     for k in np.unique(n)}
+        m["trials_by_obstacles"] = {int(k): int((n == k).sum()) for k in np.unique(n)}
     return m
 
 
@@ -268,12 +274,14 @@ def write_trials(result: Result, path: Path, ctrl_dt: float) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(TRIAL_FIELDS)
+        w.writerow(TRIAL_FIELDS + (() if s.layout is None else ("world", "obstacles")))
         for i in range(result.trials):
             w.writerow([i, int(s.success[i] > 0), int(s.collision[i] > 0),
                         int(s.timeout[i] > 0), round(float(s.steps[i]) * ctrl_dt, 2),
                         int(s.waypoints[i]), float(s.ret[i]), round(float(s.distance[i]), 3),
-                        *(round(float(v), 3) for v in s.target[i])])
+                        *(round(float(v), 3) for v in s.target[i]),
+                        *([] if s.layout is None else [int(s.layout.world[i]),
+                                                      int(worlds.count(s.layout)[i])])])
     return path
 
 
@@ -336,10 +344,31 @@ def format_result(r: Result) -> str:
         ("time, successes (s)", _pm(m["time_success"], m["time_success_std"])),
         ("waypoints reached", f"{m['waypoint_pct']:.1f} %"),
         ("mean target distance (m)", f"{m['target_distance']:.2f}"),
+        *([("success by obstacle count", ", ".join(
+            f"{k}: {100 * v:.0f} % ({m['trials_by_obstacles'][k]})"
+            for k, v in m["success_by_obstacles"].items()))]
+          if "success_by_obstacles" in m else []),
         ("wall clock (s, any compile included)", f"{r.wall_s}"),
     ]
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+
+
+def held_out_table(results: list[Result]) -> str:
+    """Markdown: the approaches on the same held-out worlds, and success by obstacle
+    count (trials in brackets)."""
+    counts = sorted({k for r in results for k in r.metrics["success_by_obstacles"]})
+    head = ["approach", "run", "success", "collisions", "time-outs", "time, successes (s)"]
+    head += [f"{k} obst." for k in counts]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in results:
+        m, by, n = r.metrics, r.metrics["success_by_obstacles"], r.metrics["trials_by_obstacles"]
+        row = [r.approach, "" if r.run_dir is None else f"`{r.run_dir}` (step "
+               f"{r.checkpoint_step})", f"{100 * m['success']:.0f} %", str(m["n_collision"]),
+               str(m["n_timeout"]), _pm(m["time_success"], m["time_success_std"])]
+        row += [f"{100 * by[k]:.0f} % ({n[k]})" if k in by else "" for k in counts]
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def markdown_tables(cells: dict[tuple[int, str, str], Cell | None]) -> str:

@@ -15,6 +15,7 @@ Linux when neither a display nor MUJOCO_GL is set.
 
 from __future__ import annotations
 
+import copy
 import warnings
 from pathlib import Path
 from typing import Any, Callable
@@ -25,7 +26,7 @@ import mujoco
 import numpy as np
 from flax import struct
 
-from uavjax.envs import lidar
+from uavjax.envs import lidar, worlds
 from uavjax.envs import scene as scene_xml
 
 WALLS = ("wall_px", "wall_nx", "wall_py", "wall_ny", "ceiling")
@@ -45,6 +46,8 @@ class Recording:
     ranges: Any
     live: Any
     """True up to and including the step that ended the trial."""
+    layout: Any = None
+    """In a random world: each trial's obstacles (uavjax.envs.worlds.Layout, batched)."""
 
 
 def record(env, policy: Callable, init_carry: Callable, params: Any, keys: jax.Array,
@@ -73,7 +76,8 @@ def record(env, policy: Callable, init_carry: Callable, params: Any, keys: jax.A
                           state.obs[:, :beams], jnp.ones((num,), bool))
         _, frames = jax.lax.scan(body, (state, init_carry((num,)), jnp.ones((num,), bool)),
                                  None, length=limit)
-        return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, frames)
+        rec = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, frames)
+        return rec.replace(layout=state.info.get("layout"))
 
     return jax.device_get(run(params, keys))
 
@@ -115,7 +119,7 @@ def frames(env, rec: Recording, height: int = 360, width: int = 480,
            hold: int = 5):
     """RGB frames (height, width, 3) uint8, trial after trial: every live step, then `hold`
     copies of a trial's last frame."""
-    model = env.mj_model
+    model = copy.copy(env.mj_model)  # a random world's obstacles are set in it per trial
     data = mujoco.MjData(model)
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, scene_xml.LIDAR_SITE)
     walls = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in WALLS}
@@ -128,6 +132,8 @@ def frames(env, rec: Recording, height: int = 360, width: int = 480,
     renderer = _renderer(model, height, width)
     try:
         for trial in range(rec.qpos.shape[1]):
+            if rec.layout is not None:
+                _set_layout(model, env.mj_model, jax.tree.map(lambda x: x[trial], rec.layout))
             steps = int(rec.live[:, trial].sum())
             path = []
             for t in range(steps):
@@ -153,6 +159,16 @@ def frames(env, rec: Recording, height: int = 360, width: int = 480,
                 yield pixels
     finally:
         renderer.close()
+
+
+def _set_layout(model: mujoco.MjModel, base: mujoco.MjModel, layout) -> None:
+    """One trial's obstacles into the rendering model (positions, sizes, bounding radii)."""
+    ids = worlds.slot_ids(base)
+    pos, size = (np.asarray(x) for x in worlds.model_fields(
+        layout, jnp.asarray(base.geom_pos), jnp.asarray(base.geom_size), ids))
+    model.geom_pos[ids], model.geom_size[ids] = pos[ids], size[ids]
+    model.geom_rbound[ids] = np.where(worlds.is_box(), np.linalg.norm(size[ids], axis=1),
+                                      size[ids, 0] + size[ids, 1])
 
 
 def write_video(path: str | Path, images, fps: float) -> Path:

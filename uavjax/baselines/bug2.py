@@ -154,13 +154,14 @@ def make_policy(env: UAVNavEnv, cfg: Bug2Config = Bug2Config()):
     interface of `uavjax.evaluation.make_rollout` (`params` is unused), and its
     `initial_carry(batch_shape)`."""
 
-    def one(data, target, carry):
+    def one(data, info, carry):
         pos = env.position(data)
         yaw = controller.yaw_of(env.quaternion(data))
-        return plan(env, cfg, pos, yaw, target, env.scan(data, NUM_BEAMS), carry)
+        ranges = env.scan(data, NUM_BEAMS, env.model(info))  # the env's own obstacles
+        return plan(env, cfg, pos, yaw, info["target"], ranges, carry)
 
     def policy(params, state, carry):
         del params
-        return jax.vmap(one)(state.pipeline_state, state.info["target"], carry)
+        return jax.vmap(one)(state.pipeline_state, state.info, carry)
 
     return policy, initial_state

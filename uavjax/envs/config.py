@@ -7,7 +7,7 @@ import math
 
 from uavjax.configtree import option
 
-SCENARIOS = (1, 2)
+SCENARIOS = (1, 2, "random")
 TASKS = ("nav", "waypoint")
 
 # Waypoint lists of the authors' code (docs/design.md, "Tasks").
@@ -28,8 +28,9 @@ class EnvConfig:
     """Configuration of `UAVNavEnv`; every field is a default a user may override
     (docs/design.md says where each number comes from)."""
 
-    scenario: int = option(2, "1: the empty arena; 2: the arena with four risers",
-                           choices=SCENARIOS)
+    scenario: int | str = option(2, "1: the empty arena; 2: the arena with four risers; "
+                                 "random: a random obstacle layout at every reset",
+                                 choices=SCENARIOS)
     task: str = option("nav", "nav: one target per episode; waypoint: the scenario's ordered "
                        "list of targets", choices=TASKS)
     wind: bool = option(True, "Ornstein-Uhlenbeck wind (paper: on)")
@@ -38,8 +39,8 @@ class EnvConfig:
     # Timing.
     physics_dt: float = option(0.01, "physics time step in s (Gazebo's)")
     ctrl_dt: float = option(0.2, "control period in s (the paper's lidar runs at 5 Hz)")
-    episode_length: int | None = option(None, "time limit in control steps; default 500 for "
-                                        "nav (100 s), 2000 for waypoint (400 s)")
+    episode_length: int | None = option(None, "time limit in control steps; default 500 per "
+                                        "target for nav (100 s), 2000 for waypoint (400 s)")
 
     # Action scaling.
     max_speed: float = option(0.25, "forward speed range [0, max_speed] in m/s")
@@ -65,8 +66,11 @@ class EnvConfig:
     # Start and targets.
     start: tuple[float, float, float] = option((0.0, 0.0, 2.5), "start position (m)")
     start_yaw: float = option(0.0, "start heading (rad)")
-    random_start: bool = option(False, "random start position (away from risers) and "
+    random_start: bool = option(False, "random start position (away from obstacles) and "
                                 "heading (paper: off)")
+    nav_targets: int = option(1, "nav: targets per episode, each issued on arrival at the "
+                              "previous one without a reset, as the waypoint task does; "
+                              "success is reaching all of them (paper: 1)")
     target_xy_range: float = option(4.0, "navigation targets are uniform in x, y in "
                                     "[-range, range] m")
     target_z_range: tuple[float, float] = option((0.5, 4.0), "navigation target altitude "
@@ -75,6 +79,20 @@ class EnvConfig:
                                     "riser centre are rejected (m)")
     start_clearance: float = option(1.0, "targets within this 3-D distance of the start are "
                                     "rejected (m)")
+
+    # Random worlds (scenario "random"; mjcf/scenario_random.xml has the slots).
+    num_pillars: tuple[int, int] = option((0, 8), "random worlds: pillars per layout, uniform "
+                                          "in [lo, hi] (at most 8)")
+    pillar_radius: tuple[float, float] = option((0.3, 0.8), "random worlds: pillar radius "
+                                                "range (m)")
+    num_boxes: tuple[int, int] = option((0, 0), "random worlds: full-height boxes per layout, "
+                                        "uniform in [lo, hi] (at most 4)")
+    box_half_size: tuple[float, float] = option((0.3, 0.6), "random worlds: box half-width "
+                                                "range (m)")
+    obstacle_clearance: float = option(0.8, "random worlds: free x-y distance between an "
+                                       "obstacle's surface and the start or any target (m)")
+    held_out_worlds: bool = option(False, "random worlds: draw layouts from the held-out id "
+                                   "range, which training never draws (eval.py sets it)")
 
     # Wind.
     wind_theta: float = option(0.15, "OU mean reversion in 1/s")
@@ -130,6 +148,24 @@ class EnvConfig:
             fail(f"target_z_range {self.target_z_range} must lie inside the altitude limits")
         if not 0 < self.target_xy_range < 4.9:
             fail(f"target_xy_range must be in (0, 4.9), got {self.target_xy_range!r}")
+        if not isinstance(self.nav_targets, int) or self.nav_targets < 1:
+            fail(f"nav_targets must be a positive integer, got {self.nav_targets!r}")
+        if self.nav_targets > 1 and self.task != "nav":
+            fail("nav_targets goes with the nav task (the waypoint task has its own list)")
+        if self.scenario == "random" and self.task == "waypoint":
+            fail("the waypoint task has waypoints for scenarios 1 and 2 only; random worlds "
+                 "fly nav (with --nav-targets for a chain of targets)")
+        for name, slots in (("num_pillars", 8), ("num_boxes", 4)):
+            lo, hi = getattr(self, name)
+            if not (isinstance(lo, int) and isinstance(hi, int) and 0 <= lo <= hi <= slots):
+                fail(f"{name} must be integers 0 <= lo <= hi <= {slots}, got "
+                     f"{getattr(self, name)!r}")
+        for name in ("pillar_radius", "box_half_size"):
+            lo, hi = getattr(self, name)
+            if not 0 < lo <= hi <= 2.0:
+                fail(f"{name} must satisfy 0 < lo <= hi <= 2 m, got {getattr(self, name)!r}")
+        if not 0 <= self.obstacle_clearance <= 3.0:
+            fail(f"obstacle_clearance must be in [0, 3] m, got {self.obstacle_clearance!r}")
 
     @property
     def substeps(self) -> int:
@@ -141,10 +177,10 @@ class EnvConfig:
         """Episode time limit in control steps."""
         if self.episode_length is not None:
             return self.episode_length
-        return 500 if self.task == "nav" else 2000
+        return 500 * self.nav_targets if self.task == "nav" else 2000
 
 
-def make_config(scenario: int = 2, task: str = "nav", wind: bool = True, **overrides) -> EnvConfig:
+def make_config(scenario: int | str = 2, task: str = "nav", wind: bool = True, **overrides) -> EnvConfig:
     """EnvConfig from keywords; an unknown keyword is a clear ValueError."""
     known = {f.name for f in dataclasses.fields(EnvConfig)}
     unknown = sorted(set(overrides) - known)

@@ -17,7 +17,7 @@ from brax.envs import base as brax_base
 from flax import struct
 from mujoco import mjx
 
-from uavjax.envs import controller, lidar, observation, scene, wind
+from uavjax.envs import controller, lidar, observation, scene, wind, worlds
 from uavjax.envs.config import RISER_CENTRES, WAYPOINTS, EnvConfig
 
 # Candidates drawn per rejection-sampled target; P(all rejected) < 1e-17.
@@ -56,8 +56,12 @@ class UAVNavEnv(brax_base.Env):
         self._dadr = int(mj_model.jnt_dofadr[joint])
         self._ctrl = controller.make_controller_params(mj_model, self._body, config)
         self._beams = lidar.beam_directions(config.num_beams, config.lidar_fov_deg)
-        self._waypoints = jnp.asarray(WAYPOINTS[config.scenario], jnp.float32)
-        self._num_targets = 1 if config.task == "nav" else len(WAYPOINTS[config.scenario])
+        self._random = config.scenario == "random"
+        self._slots = worlds.slot_ids(mj_model) if self._random else None
+        self._waypoints = (jnp.asarray(WAYPOINTS[config.scenario], jnp.float32)
+                           if config.task == "waypoint" else None)
+        self._num_targets = (config.nav_targets if config.task == "nav"
+                             else len(WAYPOINTS[config.scenario]))
         self._data0 = mjx.make_data(self._mjx_model)
 
     # brax Env interface -------------------------------------------------------------------
@@ -98,8 +102,17 @@ class UAVNavEnv(brax_base.Env):
 
     @property
     def num_targets(self) -> int:
-        """Targets per episode: 1 (nav) or the scenario's waypoint count."""
+        """Targets per episode: `nav_targets` (nav) or the scenario's waypoint count."""
         return self._num_targets
+
+    def model(self, info: dict) -> mjx.Model:
+        """The MJX model of one env: in a random world, with that env's obstacle layout
+        (`info["layout"]`, uavjax.envs.worlds) in its geom_pos and geom_size."""
+        if not self._random:
+            return self._mjx_model
+        pos, size = worlds.model_fields(info["layout"], self._mjx_model.geom_pos,
+                                        self._mjx_model.geom_size, self._slots)
+        return self._mjx_model.replace(geom_pos=pos, geom_size=size)
 
     # Vehicle state ------------------------------------------------------------------------
     def position(self, data: mjx.Data) -> jnp.ndarray:
@@ -112,30 +125,43 @@ class UAVNavEnv(brax_base.Env):
         """World-frame linear velocity."""
         return data.qvel[self._dadr:self._dadr + 3]
 
-    def scan(self, data: mjx.Data, num_beams: int | None = None) -> jnp.ndarray:
-        """Lidar ranges; `num_beams=1080` gives BUG2's full scan over the same field of view."""
+    def scan(self, data: mjx.Data, num_beams: int | None = None,
+             model: mjx.Model | None = None) -> jnp.ndarray:
+        """Lidar ranges; `num_beams=1080` gives BUG2's full scan over the same field of view.
+        `model`: the env's own (`self.model(state.info)`; needed in a random world)."""
         beams = self._beams if num_beams is None else lidar.beam_directions(
             num_beams, self.config.lidar_fov_deg)
-        return lidar.scan(self._mjx_model, data, self._site, self._body, beams,
-                          self.config.max_range)
+        return lidar.scan(self._mjx_model if model is None else model, data, self._site,
+                          self._body, beams, self.config.max_range)
 
     # Reset --------------------------------------------------------------------------------
     def reset(self, rng: jax.Array) -> State:
         cfg = self.config
         rng, k_start, k_target, k_wind = jax.random.split(rng, 4)
-        start, yaw = self._sample_start(k_start)
+        info = {}
+        layout = None
+        if self._random:  # the world first: the start and the targets keep clear of it
+            rng, k_world = jax.random.split(rng)
+            world = jax.random.randint(k_world, (), 0, worlds.HELD_OUT, jnp.int32)
+            world = world + (worlds.HELD_OUT if cfg.held_out_worlds else 0)
+            fixed = None if cfg.random_start else jnp.asarray(cfg.start[:2], jnp.float32)
+            layout = worlds.sample(world, cfg.num_pillars, cfg.pillar_radius, cfg.num_boxes,
+                                   cfg.box_half_size, fixed, cfg.obstacle_clearance)
+            info["layout"] = layout
+        start, yaw = self._sample_start(k_start, layout)
         if cfg.task == "nav":
-            target = self._sample_target(k_target, start)
+            target = self._sample_target(k_target, start, layout)
         else:
             target = self._waypoints[0]
         quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
         qpos = self._data0.qpos.at[self._qadr:self._qadr + 3].set(start)
         qpos = qpos.at[self._qadr + 3:self._qadr + 7].set(quat)
-        data = mjx.kinematics(self._mjx_model, self._data0.replace(qpos=qpos))
+        model = self.model(info)
+        data = mjx.kinematics(model, self._data0.replace(qpos=qpos))
         w = (wind.initial(k_wind, cfg.wind_theta, cfg.wind_sigma, cfg.wind_max)
              if cfg.wind else jnp.zeros(3))
         prev_action = jnp.zeros(3)
-        ranges = self.scan(data)
+        ranges = self.scan(data, model=model)
         obs = self._observe(data, ranges, target, prev_action)
         zero = jnp.zeros(())
         metrics = {
@@ -143,33 +169,40 @@ class UAVNavEnv(brax_base.Env):
             "collision": zero, "arrivals": zero, "distance": jnp.linalg.norm(target - start),
             "nonfinite": zero,
         }
-        info = {"target": target, "waypoint": jnp.zeros((), jnp.int32), "wind": w,
-                "prev_action": prev_action, "rng": rng}
+        info.update(target=target, waypoint=jnp.zeros((), jnp.int32), wind=w,
+                    prev_action=prev_action, rng=rng)
         return State(data, obs, zero, zero, metrics, info)
 
-    def _sample_start(self, rng: jax.Array) -> tuple[jnp.ndarray, jnp.ndarray]:
+    def _sample_start(self, rng: jax.Array, layout=None) -> tuple[jnp.ndarray, jnp.ndarray]:
         cfg = self.config
         if not cfg.random_start:
             return jnp.asarray(cfg.start, jnp.float32), jnp.asarray(cfg.start_yaw, jnp.float32)
         k_pos, k_yaw = jax.random.split(rng)
-        # Away from risers and walls, at a safe altitude.
-        start = self._rejection_sample(k_pos, cfg.target_xy_range - 0.5, (1.5, 3.5), None)
+        # Away from obstacles and walls, at a safe altitude.
+        start = self._rejection_sample(k_pos, cfg.target_xy_range - 0.5, (1.5, 3.5), None,
+                                       layout)
         return start, jax.random.uniform(k_yaw, (), minval=-jnp.pi, maxval=jnp.pi)
 
-    def _sample_target(self, rng: jax.Array, start: jnp.ndarray) -> jnp.ndarray:
+    def _sample_target(self, rng: jax.Array, start: jnp.ndarray, layout=None) -> jnp.ndarray:
         cfg = self.config
-        return self._rejection_sample(rng, cfg.target_xy_range, cfg.target_z_range, start)
+        return self._rejection_sample(rng, cfg.target_xy_range, cfg.target_z_range, start,
+                                      layout)
 
-    def _rejection_sample(self, rng, xy_range, z_range, start) -> jnp.ndarray:
-        """A uniform point off the risers' squares (and at least start_clearance from start)."""
+    def _rejection_sample(self, rng, xy_range, z_range, start, layout=None) -> jnp.ndarray:
+        """A uniform point off the risers' squares (in a random world: at least
+        obstacle_clearance from every obstacle) and at least start_clearance from start."""
         cfg = self.config
         k_xy, k_z = jax.random.split(rng)
         xy = jax.random.uniform(k_xy, (_CANDIDATES, 2), minval=-xy_range, maxval=xy_range)
         z = jax.random.uniform(k_z, (_CANDIDATES, 1), minval=z_range[0], maxval=z_range[1])
         points = jnp.concatenate([xy, z], axis=1)
-        centres = jnp.asarray(RISER_CENTRES, jnp.float32)
-        near = jnp.all(jnp.abs(xy[:, None, :] - centres[None]) < cfg.riser_clearance, axis=-1)
-        ok = ~jnp.any(near, axis=1)
+        if layout is None:
+            centres = jnp.asarray(RISER_CENTRES, jnp.float32)
+            near = jnp.all(jnp.abs(xy[:, None, :] - centres[None]) < cfg.riser_clearance,
+                           axis=-1)
+            ok = ~jnp.any(near, axis=1)
+        else:
+            ok = worlds.clearance(layout, xy) > cfg.obstacle_clearance
         if start is not None:
             ok &= jnp.linalg.norm(points - start, axis=1) >= cfg.start_clearance
         return points[jnp.argmax(ok)]
@@ -200,13 +233,15 @@ class UAVNavEnv(brax_base.Env):
         yaw_sp: jnp.ndarray,
         yaw_rate: jnp.ndarray,
         air: jnp.ndarray,
+        model: mjx.Model | None = None,
     ) -> mjx.Data:
         """One control period: `substeps` of controller + drag + `mjx.step`.
 
         The yaw set-point at physics step k (1-based) is yaw_sp + k dt yaw_rate; `air` is
-        the wind velocity, constant over the period.
+        the wind velocity, constant over the period; `model` the env's (`self.model`).
         """
         cfg, p, body = self.config, self._ctrl, self._body
+        model = self._mjx_model if model is None else model
         times = cfg.physics_dt * jnp.arange(1, cfg.substeps + 1, dtype=jnp.float32)
 
         def substep(d: mjx.Data, t: jnp.ndarray) -> tuple[mjx.Data, None]:
@@ -216,7 +251,7 @@ class UAVNavEnv(brax_base.Env):
                                             yaw_sp + yaw_rate * t, yaw_rate)
             drag = wind.drag_force(air, vel, cfg.wind_drag)
             xfrc = d.xfrc_applied.at[body, :3].set(drag)
-            return mjx.step(self._mjx_model, d.replace(ctrl=ctrl, xfrc_applied=xfrc)), None
+            return mjx.step(model, d.replace(ctrl=ctrl, xfrc_applied=xfrc)), None
 
         data, _ = jax.lax.scan(substep, data, times)
         return data
@@ -225,15 +260,20 @@ class UAVNavEnv(brax_base.Env):
         cfg, info = self.config, state.info
         cmd = self.command(action)
         data = state.pipeline_state
-        data = self.physics(data, *self.setpoint(data, cmd), info["wind"])
+        model = self.model(info)
+        data = self.physics(data, *self.setpoint(data, cmd), info["wind"], model)
 
-        rng, k_wind = jax.random.split(info["rng"])
+        chained = cfg.task == "nav" and self._num_targets > 1
+        if chained:
+            rng, k_wind, k_target = jax.random.split(info["rng"], 3)
+        else:
+            rng, k_wind = jax.random.split(info["rng"])
         air = info["wind"]
         if cfg.wind:
             air = wind.ou_step(air, k_wind, cfg.ctrl_dt, cfg.wind_theta, cfg.wind_sigma,
                                cfg.wind_max)
 
-        ranges = self.scan(data)
+        ranges = self.scan(data, model=model)
         pos = self.position(data)
         dist = jnp.linalg.norm(info["target"] - pos)
         collided = ((jnp.min(ranges) < cfg.collision_range) | (pos[2] < cfg.min_altitude)
@@ -241,7 +281,10 @@ class UAVNavEnv(brax_base.Env):
         arrived = (dist < cfg.arrival_radius) & ~collided
         waypoint = info["waypoint"] + arrived.astype(jnp.int32)
         completed = waypoint >= self._num_targets
-        if cfg.task == "nav":
+        if chained:  # the next target, issued on arrival
+            fresh = self._sample_target(k_target, pos, info.get("layout"))
+            target = jnp.where(arrived & ~completed, fresh, info["target"])
+        elif cfg.task == "nav":
             target = info["target"]
         else:
             target = self._waypoints[jnp.minimum(waypoint, self._num_targets - 1)]
