@@ -223,7 +223,8 @@ def held_out(prog: str, args, env_fields: dict) -> int:
         f"commit {protocol.commit()}.\n\n" + table)
     print(table)
     if not args.no_figure:
-        panels = [(r.approach, r.stats) for r in results]
+        panels = [(r.approach + ("" if r.run_dir is None else f" {Path(r.run_dir).name}"),
+                   r.stats) for r in results]
         plot.plot_trajectories(panels, env.config, out / "worlds.png")
         plot.plot_obstacle_success(results, out / "obstacles.png")
     print(f"wrote {out / 'held-out.md'}, {out / 'results.json'}, trials/ and figures in {out}")

@@ -153,12 +153,7 @@ def world_figure(panels: list[tuple[str, object]], env_config, trials: int = 4):
                          fontsize=8)
             ax.set(xlim=(-5.2, 5.2), ylim=(-5.2, 5.2), xticks=[], yticks=[])
             ax.set_aspect("equal")
-    handles = [plt.Line2D([], [], color=c, label=k) for k, c in OUTCOME_COLOURS]
-    handles += [plt.Line2D([], [], color="tab:blue", marker="o", ls="", label="start"),
-                plt.Line2D([], [], color="k", marker="x", ls="", label="target")]
-    fig.legend(handles=handles, loc="lower center", ncol=len(handles) if cols > 1 else 3,
-               fontsize=8)
-    fig.tight_layout(rect=(0, 0.05 if cols > 1 else 0.07, 1, 1))
+    _outcome_legend(plt, fig, cols, "target", bottom=0.05)
     return fig
 
 
@@ -167,7 +162,7 @@ def plot_obstacle_success(results: list, out: Path) -> Path:
     `success_by_obstacles` of each evaluation's metrics), with 95 % Wilson intervals."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
-    for r in results:
+    for i, r in enumerate(results):
         by = r.metrics["success_by_obstacles"]
         n = r.metrics["trials_by_obstacles"]
         ks = sorted(by)
@@ -176,8 +171,11 @@ def plot_obstacle_success(results: list, out: Path) -> Path:
         z = 1.96  # Wilson score interval
         centre = (p + z * z / (2 * m)) / (1 + z * z / m)
         half = z * np.sqrt(p * (1 - p) / m + z * z / (4 * m * m)) / (1 + z * z / m)
-        ax.errorbar(ks, p, yerr=[p - (centre - half), (centre + half) - p], marker="o",
-                    capsize=3, label=f"{r.approach} ({100 * r.metrics['success']:.0f} %)")
+        shift = 0.1 * (i - (len(results) - 1) / 2)  # side by side, not on top
+        ax.errorbar(np.asarray(ks) + shift, p, yerr=[p - (centre - half), (centre + half) - p], marker="o",
+                    capsize=3, label=f"{r.approach}"
+                    f"{'' if r.run_dir is None else ' ' + Path(r.run_dir).name}"
+                    f" ({100 * r.metrics['success']:.0f} %)")
     ax.set(xlabel="obstacles in the world", ylabel="success", ylim=(-0.02, 1.02))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
@@ -237,13 +235,19 @@ def trajectory_figure(panels: list[tuple[str, object]], env_config):
         ax2.set(xlim=(-5.2, 5.2), ylim=(-5.2, 5.2), xlabel="x (m)", ylabel="y (m)")
         ax2.set_aspect("equal")
         ax2.grid(alpha=0.3)
+    _outcome_legend(plt, fig, cols, "targets", bottom=0.04)
+    return fig
+
+
+def _outcome_legend(plt, fig, cols: int, targets: str, bottom: float) -> None:
+    """The legend of the trajectory figures (outcome colours, start, targets) below the
+    panels, and the layout that leaves it room."""
     handles = [plt.Line2D([], [], color=c, label=k) for k, c in OUTCOME_COLOURS]
     handles += [plt.Line2D([], [], color="tab:blue", marker="o", ls="", label="start"),
-                plt.Line2D([], [], color="k", marker="x", ls="", label="targets")]
+                plt.Line2D([], [], color="k", marker="x", ls="", label=targets)]
     fig.legend(handles=handles, loc="lower center", ncol=len(handles) if cols > 1 else 3,
                fontsize=8)
-    fig.tight_layout(rect=(0, 0.04 if cols > 1 else 0.07, 1, 1))
-    return fig
+    fig.tight_layout(rect=(0, bottom if cols > 1 else 0.07, 1, 1))
 
 
 def main(argv: list[str] | None = None) -> int:
