@@ -182,15 +182,11 @@ def _film(prog: str, env, args, policy, path: Path) -> Path:
     """The first --video-trials trials of the evaluation set, as flown in it."""
     import jax
 
-    from uavjax import evaluation, protocol, video
-    from uavjax.baselines import bug2
+    from uavjax import protocol, video
 
-    if policy is None:
-        fn, init, params = *bug2.make_policy(env), None
-    else:
-        fn, init, params = evaluation.on_obs(policy.apply), policy.initial_carry, policy.params
+    fn, init = protocol.rollout_policy(env, policy)
     keys = jax.random.split(protocol.trial_key(args.seed), args.trials)[:args.video_trials]
-    rec = video.record(env, fn, init, params, keys)
+    rec = video.record(env, fn, init, None if policy is None else policy.params, keys)
     try:
         return video.write_video(path, video.frames(env, rec), fps=2 / env.dt)
     except video.RenderError as err:
@@ -223,8 +219,7 @@ def held_out(prog: str, args, env_fields: dict) -> int:
         f"commit {protocol.commit()}.\n\n" + table)
     print(table)
     if not args.no_figure:
-        panels = [(r.approach + ("" if r.run_dir is None else f" {Path(r.run_dir).name}"),
-                   r.stats) for r in results]
+        panels = [(r.label, r.stats) for r in results]
         plot.plot_trajectories(panels, env.config, out / "worlds.png")
         plot.plot_obstacle_success(results, out / "obstacles.png")
     print(f"wrote {out / 'held-out.md'}, {out / 'results.json'}, trials/ and figures in {out}")

@@ -87,6 +87,11 @@ class Result:
                 "waypoint_pct": lambda: 100.0 * np.asarray(s.waypoints, float)
                 / self.num_targets}[name]()
 
+    @property
+    def label(self) -> str:
+        """The approach, and the run's folder name for a trained one (figure legends)."""
+        return self.approach + ("" if self.run_dir is None else f" {Path(self.run_dir).name}")
+
     def summary(self) -> dict[str, Any]:
         """JSON-ready: everything but the per-trial stats, NaN as null, and the commit."""
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
@@ -211,15 +216,20 @@ class Cell:
 _ROLLOUTS: dict[tuple, Any] = {}
 
 
+def rollout_policy(env, policy: Policy | None):
+    """(rollout policy, initial carry) of a trained `policy`, or of BUG2 when None, in the
+    interface of `evaluation.make_rollout` (also what uavjax.video flies)."""
+    if policy is None:
+        return bug2.make_policy(env)
+    return evaluation.on_obs(policy.apply), policy.initial_carry
+
+
 def _rollout(env, trials: int, policy: Policy | None):
     shape = None if policy is None else dataclasses.replace(
         policy.config, seed=0, total_steps=1, eval_every=1)  # what the actor's shape is not
     key = (env.config, trials, shape)
     if key not in _ROLLOUTS:
-        if policy is None:
-            fn, init = bug2.make_policy(env)
-        else:
-            fn, init = evaluation.on_obs(policy.apply), policy.initial_carry
+        fn, init = rollout_policy(env, policy)
         _ROLLOUTS[key] = jax.jit(evaluation.make_rollout(  # trials split over the devices
             env, fn, init, trials, record=True,
             constrain=sharding.episode_constraint(sharding.make_mesh(), trials)))
