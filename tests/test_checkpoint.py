@@ -108,3 +108,34 @@ def test_configs_of_runs_before_the_config_tree_still_read(tmp_path):
     assert TrainConfig.from_json(json.loads(json.dumps(CFG.to_json()))) == CFG
     with pytest.raises(ValueError, match=r"unknown option\(s\) in config.env: lidar_hz"):
         TrainConfig.from_json(CFG.to_json() | {"env": {"lidar_hz": 5}})
+
+
+def test_init_from_starts_a_new_run_from_another_runs_learner(tmp_path):
+    source, tuned = tmp_path / "source", tmp_path / "tuned"
+    training.train(TINY, source, progress=False, env=StubEnv())
+    # Same shapes, another world: fresh envs and buffer, the learner of step 512.
+    cfg = dataclasses.replace(TINY, init_from=str(source), total_steps=2 * 16 * 8)
+    training.train(cfg, tuned, progress=False, env=StubEnv())
+    first = np.genfromtxt(tuned / "progress.csv", delimiter=",", names=True)[0]
+    last = np.genfromtxt(source / "progress.csv", delimiter=",", names=True)[-1]
+    assert first["step"] == 0 and last["step"] == TINY.total_steps
+    # the untrained run's first evaluation is the source's last: the same actor, episodes
+    for key in ("eval_success", "eval_return", "eval_collision"):
+        assert first[key] == last[key]
+    template = training.seed_state(training.make_trainer(TINY.resolve(), StubEnv()).init(), 0)
+    _, old = checkpoint.restore_state(source, template)
+    step, new = checkpoint.restore_state(tuned, template)
+    assert step == cfg.total_steps and int(new.env_steps) == 2 * 16
+    assert 0 < int(new.updates) < int(old.updates)  # its counters start from 0
+    assert TrainConfig.from_json(json.loads((tuned / "config.json").read_text())).init_from \
+        == str(source)
+
+    for bad, match in ((tmp_path / "nowhere", "run directory not found"),
+                       (tuned, None)):
+        wrong = dataclasses.replace(cfg, init_from=str(bad), mlp_hidden=16)
+        with pytest.raises(checkpoint.CheckpointError) as err:
+            training.train(wrong, tmp_path / "other", progress=False, env=StubEnv())
+        message = str(err.value)
+        assert "\n" not in message and message.startswith(f"cannot start from {bad}")
+        assert (match or "mlp_hidden=32, not 16") in message
+        assert not (tmp_path / "other").exists()  # refused before anything was made

@@ -118,12 +118,7 @@ def test_scenario_2_is_a_member_of_the_family(world_env):
     s2 = envs.make(scenario=2, wind=False)
     state = reset(jax.random.split(jax.random.PRNGKey(4), 1))
     info = jax.tree.map(lambda x: x[0], state.info)
-    slots = worlds.PILLARS + worlds.BOXES
-    xy = np.zeros((slots, 2), np.float32)
-    xy[:4] = [(2, 2), (-2, 2), (-2, -2), (2, -2)]
-    risers = worlds.Layout(xy=jnp.asarray(xy), size=jnp.full((slots,), 0.6),
-                           active=jnp.arange(slots) < 4, world=jnp.int32(0))
-    info = {**info, "layout": risers}
+    info = {**info, "layout": worlds.risers()}
     data_r, data_2 = mjx.make_data(env.mjx_model), mjx.make_data(s2.mjx_model)
     poses = random_poses(np.random.default_rng(5), 30, 2)
 
@@ -170,3 +165,25 @@ def test_one_target_is_the_paper_env_unchanged():
     state = jax.jit(env.reset)(jax.random.PRNGKey(0))
     assert "layout" not in state.info
     assert dataclasses.replace(env.config, nav_targets=1) == env.config
+
+
+def test_riser_worlds_mix_scenario_2_into_training_but_never_into_held_out_worlds():
+    keys = jax.random.split(jax.random.PRNGKey(7), 256)
+    layouts = {}
+    for frac, held in ((0.0, False), (0.5, False), (1.0, False), (1.0, True)):
+        env = envs.make(scenario="random", wind=False, riser_worlds=frac,
+                        held_out_worlds=held)
+        layouts[frac, held] = jax.device_get(jax.jit(jax.vmap(env.reset))(keys).info["layout"])
+    risers = jax.device_get(worlds.risers())
+    is_risers = {k: (v.world == -1) & np.all(v.active == risers.active, axis=1)
+                 & np.all(np.where(risers.active, v.xy == risers.xy, True).all(-1), axis=1)
+                 for k, v in layouts.items()}
+    assert not is_risers[0.0, False].any() and is_risers[1.0, False].all()
+    assert 0.4 < is_risers[0.5, False].mean() < 0.6  # 256 draws of a fair coin
+    assert not is_risers[1.0, True].any()  # held-out worlds stay the family's own
+    assert np.all(layouts[1.0, True].world >= worlds.HELD_OUT)
+    mixed = layouts[0.5, False]  # the other half are the family's layouts, unchanged
+    np.testing.assert_array_equal(mixed.world[~is_risers[0.5, False]],
+                                  layouts[0.0, False].world[~is_risers[0.5, False]])
+    with pytest.raises(ValueError, match="riser_worlds"):
+        envs.make(scenario="random", riser_worlds=1.5)

@@ -232,6 +232,32 @@ def restore_state(run_dir: str | Path, template: Any, report=print,
     return step, jax.tree_util.tree_map_with_path(pick, template)
 
 
+# Fields that fix the shapes of the networks and optimiser states (what `init_from` takes).
+NETWORK_FIELDS = ("algo", "net", "lstm_size", "mlp_hidden")
+
+
+def check_learner_source(run_dir: str | Path, wanted: TrainConfig) -> None:
+    """Refuse to fine-tune `wanted` from a run of another algorithm, network or width (its
+    envs, world and replay settings may differ)."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise CheckpointError(f"cannot start from {run_dir}: run directory not found")
+    saved = read_config(run_dir)
+    for name in NETWORK_FIELDS:
+        if getattr(saved, name) != getattr(wanted, name):
+            raise CheckpointError(f"cannot start from {run_dir}: it was trained with {name}="
+                                  f"{getattr(saved, name)!r}, not {getattr(wanted, name)!r}")
+
+
+def restore_learner(run_dir: str | Path, template: Any) -> tuple[int, Any]:
+    """(step, learner) of the run's latest checkpoint, `template` being {"params": ...,
+    "opt": ...} of a fresh TrainingState; every leaf must be there, of its shape."""
+    def missing(line: str):
+        raise CheckpointError(f"cannot start from {run_dir}: {line}")
+
+    return restore_state(run_dir, template, report=missing)
+
+
 def restore_policy(run_dir: str | Path, template: Any) -> Any:
     """The actor params of the latest checkpoint, checked against `template`'s shapes."""
     run_dir = Path(run_dir)

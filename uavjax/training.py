@@ -240,9 +240,10 @@ def make_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None,
 
 @functools.lru_cache(maxsize=8)
 def _trainer(config: TrainConfig, env: envs.UAVNavEnv | None, devices: int | None) -> Trainer:
-    """The trainers of `train`, kept by config less its seed, length and evaluation period
-    (the trainer takes the seed as an argument; the others are the Python loop's): runs of
-    one shape in one process (a resume, other seeds, the tests) compile once."""
+    """The trainers of `train`, kept by config less its seed, length, evaluation period and
+    init_from (the trainer takes the seed as an argument; the others are the Python loop's,
+    init_from the initial state's): runs of one shape in one process (a resume, other
+    seeds, the tests) compile once."""
     return make_trainer(config, env, devices)
 
 
@@ -325,16 +326,19 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
                 raise checkpoint.CheckpointError(
                     f"{run_dir} already holds a run; continue it with --resume or choose "
                     "another --run-dir")
+    sources = _learner_sources(cfg, seeds) if cfg.init_from and not resume else None
     for run_dir in run_dirs:
         try:
             run_dir.mkdir(parents=True, exist_ok=True)
         except OSError as err:
             raise checkpoint.CheckpointError(f"run directory {run_dir} is unusable "
                                              f"({err.strerror})") from None
-    trainer = _trainer(dataclasses.replace(cfg, seed=0, total_steps=1, eval_every=1), env,
-                       devices)
+    trainer = _trainer(dataclasses.replace(cfg, seed=0, total_steps=1, eval_every=1,
+                                           init_from=None), env, devices)
     ts = trainer.init(seeds)
     eval_keys = trainer.eval_keys(seeds)
+    if sources:
+        ts = sharding.place_state(trainer.mesh, _init_learners(sources, seeds, ts))
     if resume:
         note = lambda line: print(f"note: {line}", file=sys.stderr)  # noqa: E731
         states = []
@@ -417,6 +421,30 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
         for log in logs:
             log.close()
     return last
+
+
+def _learner_sources(cfg: TrainConfig, seeds: list[int]) -> list[Path]:
+    """The run each seed fine-tunes from (`cfg.init_from`: a run directory, or a group whose
+    seed<S>/ gives seed S its own), checked before anything is compiled."""
+    source = Path(cfg.init_from)
+    group = group_seeds(source)
+    runs = [seed_dir(source, s) if s in group else source for s in seeds]
+    for run in runs:
+        checkpoint.check_learner_source(run, cfg)
+    return runs
+
+
+def _init_learners(sources: list[Path], seeds: list[int], ts: TrainingState) -> TrainingState:
+    """`ts` with every seed's params and optimiser states from its source's checkpoint."""
+    states = []
+    for k, (seed, run) in enumerate(zip(seeds, sources)):
+        state = seed_state(ts, k)
+        step, learner = checkpoint.restore_learner(run, {"params": state.params,
+                                                         "opt": state.opt})
+        print(f"note: seed {seed} starts from the learner of {run} at step {step}",
+              file=sys.stderr)
+        states.append(state.replace(**learner))
+    return stack_states(states)
 
 
 def _mean(values) -> float:

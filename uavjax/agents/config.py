@@ -83,6 +83,11 @@ class TrainConfig:
     mlp_hidden: int = _f(512, "width of the MLP layers (actor 3 layers; critic 2 beside an "
                          "lstm actor, 3 beside an mlp one)")
 
+    # Fine-tuning.
+    init_from: str | None = _f(None, "fine-tune: start from the networks, target networks and "
+                               "optimiser states of this run's latest checkpoint (same algo "
+                               "and widths; fresh envs and replay buffer, step 0)")
+
     # Evaluation and logging.
     eval_every: int = _f(100_000, "transitions between evaluations, logs and checkpoints")
     eval_episodes: int = _f(64, "deterministic evaluation episodes (a fixed seeded set)")

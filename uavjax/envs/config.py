@@ -93,6 +93,8 @@ class EnvConfig:
                                        "obstacle's surface and the start or any target (m)")
     held_out_worlds: bool = option(False, "random worlds: draw layouts from the held-out id "
                                    "range, which training never draws (eval.py sets it)")
+    riser_worlds: float = option(0.0, "random worlds: the fraction of training layouts that "
+                                 "are scenario 2's four risers (none in held-out worlds)")
 
     # Wind.
     wind_theta: float = option(0.15, "OU mean reversion in 1/s")
@@ -164,6 +166,8 @@ class EnvConfig:
             lo, hi = getattr(self, name)
             if not 0 < lo <= hi <= 2.0:
                 fail(f"{name} must satisfy 0 < lo <= hi <= 2 m, got {getattr(self, name)!r}")
+        if not 0 <= self.riser_worlds <= 1:
+            fail(f"riser_worlds must be a fraction in [0, 1], got {self.riser_worlds!r}")
         if not 0 <= self.obstacle_clearance <= 3.0:
             fail(f"obstacle_clearance must be in [0, 3] m, got {self.obstacle_clearance!r}")
 

@@ -147,6 +147,11 @@ class UAVNavEnv(brax_base.Env):
             fixed = None if cfg.random_start else jnp.asarray(cfg.start[:2], jnp.float32)
             layout = worlds.sample(world, cfg.num_pillars, cfg.pillar_radius, cfg.num_boxes,
                                    cfg.box_half_size, fixed, cfg.obstacle_clearance)
+            if cfg.riser_worlds > 0 and not cfg.held_out_worlds:
+                rng, k_mix = jax.random.split(rng)
+                risers = jax.random.uniform(k_mix) < cfg.riser_worlds
+                layout = jax.tree.map(lambda a, b: jnp.where(risers, a, b),
+                                      worlds.risers(), layout)
             info["layout"] = layout
         start, yaw = self._sample_start(k_start, layout)
         if cfg.task == "nav":

@@ -21,6 +21,8 @@ import mujoco
 import numpy as np
 from flax import struct
 
+from uavjax.envs.config import RISER_CENTRES, RISER_RADIUS
+
 PILLARS, BOXES = 8, 4
 HELD_OUT = 2 ** 30
 PILLAR_Z, PILLAR_HALF_LENGTH = 2.45, 3.15  # caps below the floor and above the ceiling
@@ -99,6 +101,16 @@ def sample(world: jnp.ndarray, num_pillars, pillar_radius, num_boxes, box_half_s
     init = (jnp.zeros((PILLARS + BOXES, 2)), jnp.zeros((PILLARS + BOXES,), bool))
     (xy, active), _ = jax.lax.scan(place, init, jnp.arange(PILLARS + BOXES))
     return Layout(xy=xy, size=size, active=active, world=jnp.asarray(world, jnp.int32))
+
+
+def risers() -> Layout:
+    """Scenario 2's four risers as a layout (pillars of radius RISER_RADIUS at
+    RISER_CENTRES; world id -1): scenario 2 as a member of the family."""
+    slots = PILLARS + BOXES
+    xy = np.zeros((slots, 2), np.float32)
+    xy[:len(RISER_CENTRES)] = RISER_CENTRES
+    return Layout(xy=jnp.asarray(xy), size=jnp.full((slots,), RISER_RADIUS, jnp.float32),
+                  active=jnp.arange(slots) < len(RISER_CENTRES), world=jnp.int32(-1))
 
 
 def model_fields(layout: Layout, geom_pos: jnp.ndarray, geom_size: jnp.ndarray,
