@@ -1,14 +1,26 @@
-"""Shared fixtures: a persistent JAX compilation cache and one jitted env per setting."""
+"""Shared fixtures: fast compiles, a persistent JAX compilation cache and one jitted env
+per setting."""
 
 import os
 import tempfile
 
-import jax
-import pytest
+# The tests spend most of their time compiling (the MJX step inside scans, the learners),
+# and most of a compile is LLVM's optimisation. At -O1 instead of XLA:CPU's -O3 a compile
+# takes about 35 % less time and the compiled programs run as fast (measured on this
+# project's learning and 1 000-step tests; -O0 compiles faster still but runs 3 times
+# slower). Only the tests' processes (and the scripts they start) are affected; set before
+# JAX starts its backend, and left alone where XLA_FLAGS already sets a level.
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = " ".join(
+        [os.environ.get("XLA_FLAGS", ""), "--xla_backend_optimization_level=1"]).strip()
+# One cache for the tests and the subprocesses they start (train.py, the sharded runs).
+os.environ.setdefault("UAVJAX_JAX_CACHE",
+                      os.path.join(tempfile.gettempdir(), "uavjax_jax_cache"))
 
-jax.config.update("jax_compilation_cache_dir",
-                  os.environ.get("UAVJAX_JAX_CACHE",
-                                 os.path.join(tempfile.gettempdir(), "uavjax_jax_cache")))
+import jax  # noqa: E402
+import pytest  # noqa: E402
+
+jax.config.update("jax_compilation_cache_dir", os.environ["UAVJAX_JAX_CACHE"])
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 

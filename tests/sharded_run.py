@@ -19,8 +19,9 @@ def max_diff(a, b) -> float:
 
 
 def compare(seeds, env, cfg, chunks):
-    one = training.make_trainer(cfg, env, devices=1)
-    two = training.make_trainer(cfg, env, devices=2)
+    # train()'s own trainers: train_and_resume compiles nothing again
+    one = training.shared_trainer(cfg, env, devices=1)
+    two = training.shared_trainer(cfg, env, devices=2)
     a, b = one.init(seeds), two.init(seeds)
     report = {"init": max_diff(a, b), "split_axis": sharding.split_axis(two.mesh, len(seeds),
                                                                          cfg.num_envs)}

@@ -1,8 +1,7 @@
 """Command lines: bad input is one clear line and exit code 2 (in-process, fast; and through
 real subprocesses, so no traceback hides behind `main`); options come from the config
-tree; train.py end to end (slow)."""
+tree; train.py with --seeds end to end (slow; the one-seed run is in test_training)."""
 
-import csv
 import dataclasses
 import subprocess
 import sys
@@ -12,7 +11,6 @@ import pytest
 
 import eval as eval_py
 import train as train_py
-from conftest import learning_config
 from uavjax import bench, checkpoint, cli, plot
 from uavjax.agents.config import TrainConfig
 from uavjax.configtree import diff
@@ -146,34 +144,6 @@ def as_options(cfg: TrainConfig) -> list[str]:
         else:
             out += [cli.flag(name), *map(str, value if isinstance(value, tuple) else [value])]
     return out
-
-
-@pytest.mark.slow
-def test_train_runs_resumes_and_refuses_a_mismatched_resume(tmp_path, capsys):
-    """train.py in-process with the shapes of test_training's td3 learning run (one
-    compiled trainer for both): two chunks of 800 transitions, then a resume to three."""
-    run_dir = tmp_path / "run"
-    options = as_options(learning_config("td3", total_steps=1600, eval_every=800))
-    assert train_py.main([*options, "--run-dir", str(run_dir), "--no-progress"]) == 0
-    out = capsys.readouterr().out
-    assert "td3 (lstm), scenario 1, nav, no wind, 16 envs, 1,600 steps" in out
-    assert "eval success" in out and "Failed to import warp" not in out
-    for name in ("config.json", "progress.csv", "episodes.csv", "checkpoints", "tb"):
-        assert (run_dir / name).exists()
-    assert [r["step"] for r in csv.DictReader(open(run_dir / "progress.csv"))] == \
-        ["0", "800", "1600"]
-    # Longer: resume continues from the last checkpoint.
-    assert train_py.main(["--resume", str(run_dir), "--total-steps", "2400",
-                          "--no-progress"]) == 0
-    assert checkpoint.latest_step(run_dir) == 2400
-    assert len(list(csv.DictReader(open(run_dir / "episodes.csv")))) > 0
-    for args, message in ((["--algo", "sac"], "was trained with algo='td3', not 'sac'"),
-                          (["--num-envs", "4"], "was trained with num_envs=16, not 4"),
-                          (["--wind"], "was trained with env.wind=False, not True")):
-        assert message in one_line_exit_2(train_py.main, ["--resume", str(run_dir), *args],
-                                          capsys)
-    assert "already holds a run" in one_line_exit_2(
-        train_py.main, [*options, "--run-dir", str(run_dir)], capsys)
 
 
 @pytest.mark.slow

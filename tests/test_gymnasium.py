@@ -10,6 +10,12 @@ from gymnasium.vector import AutoresetMode
 import uavjax.envs as envs
 
 CALM = dict(scenario=1, wind=False, episode_length=30)  # short episodes: time-outs happen
+N = 8
+
+
+@pytest.fixture(scope="module")
+def vec():
+    return envs.make_gymnasium_vec(N, **CALM)
 
 
 def test_single_env_passes_gymnasiums_checker():
@@ -25,8 +31,7 @@ def test_single_env_passes_gymnasiums_checker():
     assert truncated == (not terminated and t + 1 == CALM["episode_length"])
 
 
-def test_vector_env_random_steps_autoreset_and_seeding():
-    vec = envs.make_gymnasium_vec(8, **CALM)
+def test_vector_env_random_steps_autoreset_and_seeding(vec):
     assert isinstance(vec, gymnasium.vector.VectorEnv)
     assert vec.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
     assert vec.observation_space.shape == (8, 26) and vec.action_space.shape == (8, 3)
@@ -66,16 +71,16 @@ def test_vector_env_random_steps_autoreset_and_seeding():
         envs.make_gymnasium_vec(0, **CALM)
 
 
-def test_vector_env_equals_the_jax_env():
-    """The numpy wrapper adds nothing: the same keys give the batched JAX env's numbers."""
+def test_vector_env_equals_the_jax_env(vec):
+    """The numpy wrapper adds nothing: the same keys give the batched JAX env's numbers
+    (the same programs: compiled once, for both)."""
     import jax
 
-    vec = envs.make_gymnasium_vec(4, **CALM)
     obs, _ = vec.reset(seed=3)
     train_env = envs.wrap_for_training(envs.make(**CALM))
-    state = jax.jit(train_env.reset)(jax.random.split(jax.random.PRNGKey(3), 4))
+    state = jax.jit(train_env.reset)(jax.random.split(jax.random.PRNGKey(3), N))
     np.testing.assert_array_equal(obs, state.obs)
-    action = np.full((4, 3), 0.3, np.float32)
+    action = np.full((N, 3), 0.3, np.float32)
     obs, reward, *_ = vec.step(action)
     state = jax.jit(train_env.step)(state, action)
     np.testing.assert_allclose(obs, state.obs, rtol=1e-6)

@@ -17,7 +17,8 @@ TESTS = Path(__file__).parent
 
 
 def run_two_devices(*args) -> dict:
-    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2",
+    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2"
+    env = {**os.environ, "XLA_FLAGS": flags.strip(),
            "PYTHONPATH": os.pathsep.join([str(TESTS), str(TESTS.parent)])}
     proc = subprocess.run([sys.executable, str(TESTS / "sharded_run.py"), *args], env=env,
                           cwd=TESTS, capture_output=True, text=True, timeout=900)

@@ -1,6 +1,6 @@
 """The training loop end to end: resume == uninterrupted, checkpoints refused when they do
 not fit, NaN stops training, load_policy, the reward plot (all in the stub env, fast), and
-learning on an easy case of the real env (slow)."""
+learning on an easy case of the real env and train.py end to end in it (slow)."""
 
 import csv
 import dataclasses
@@ -11,8 +11,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import train as train_py
 import uavjax
 from conftest import learning_config
+from test_cli import as_options, one_line_exit_2
 from stub_env import CONFIG as STUB
 from stub_env import TINY, StubEnv
 from uavjax import checkpoint, reliability, training
@@ -42,6 +44,35 @@ def test_short_run_learns_to_reach_near_targets(algo, tmp_path):
     untrained = float(rows[0]["eval_success"])
     assert int(rows[0]["step"]) == 0 and int(rows[-1]["step"]) == 32_000
     assert final["eval_success"] >= max(0.7, untrained + 0.5), rows
+
+
+@pytest.mark.slow
+def test_train_runs_resumes_and_refuses_a_mismatched_resume(tmp_path, capsys):
+    """train.py in-process with the shapes of the td3 learning run above (in this file, so
+    that the two share one compiled trainer): two chunks of 800 transitions, then a resume
+    to three."""
+    run_dir = tmp_path / "run"
+    options = as_options(learning_config("td3", total_steps=1600, eval_every=800))
+    assert train_py.main([*options, "--run-dir", str(run_dir), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "td3 (lstm), scenario 1, nav, no wind, 16 envs, 1,600 steps" in out
+    assert "eval success" in out and "Failed to import warp" not in out
+    for name in ("config.json", "progress.csv", "episodes.csv", "checkpoints", "tb"):
+        assert (run_dir / name).exists()
+    assert [r["step"] for r in csv.DictReader(open(run_dir / "progress.csv"))] == \
+        ["0", "800", "1600"]
+    # Longer: resume continues from the last checkpoint.
+    assert train_py.main(["--resume", str(run_dir), "--total-steps", "2400",
+                          "--no-progress"]) == 0
+    assert checkpoint.latest_step(run_dir) == 2400
+    assert len(list(csv.DictReader(open(run_dir / "episodes.csv")))) > 0
+    for args, message in ((["--algo", "sac"], "was trained with algo='td3', not 'sac'"),
+                          (["--num-envs", "4"], "was trained with num_envs=16, not 4"),
+                          (["--wind"], "was trained with env.wind=False, not True")):
+        assert message in one_line_exit_2(train_py.main, ["--resume", str(run_dir), *args],
+                                          capsys)
+    assert "already holds a run" in one_line_exit_2(
+        train_py.main, [*options, "--run-dir", str(run_dir)], capsys)
 
 
 @pytest.mark.parametrize("algo, net", [  # every algorithm and both nets in the loop; the

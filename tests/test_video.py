@@ -3,6 +3,8 @@ the trials filmed are the evaluation's own, and the command's bad inputs."""
 
 import csv
 
+import jax
+import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
@@ -41,16 +43,22 @@ def test_bug2_video_is_the_evaluations_trials(tmp_path):
     assert changed.sum() > 200  # the drone, its rays and its path moved
 
 
-def test_mp4_and_the_scene_drawn(tmp_path):
-    import jax
+def still(params, state, carry):
+    """A rollout policy that hovers: the videos' own code, without compiling BUG2."""
+    return jnp.zeros((state.obs.shape[0], 3)), carry
 
+
+def no_carry(shape):
+    return jnp.zeros(shape)
+
+
+def test_mp4_and_the_scene_drawn(tmp_path):
     import uavjax.envs as envs
     from uavjax import protocol
-    from uavjax.baselines import bug2
 
     env = envs.make(scenario=1, wind=False, episode_length=10)
-    fn, init = bug2.make_policy(env)
-    rec = video.record(env, fn, init, None, jax.random.split(protocol.trial_key(0), 3)[:1])
+    rec = video.record(env, still, no_carry, None,
+                       jax.random.split(protocol.trial_key(0), 3)[:1])
     assert rec.qpos.shape == (11, 1, env.mj_model.nq) and rec.live[0, 0]
     images = list(video.frames(env, rec, height=120, width=160, hold=0))
     assert len(images) == int(rec.live.sum()) and images[0].shape == (120, 160, 3)
@@ -85,20 +93,19 @@ def test_video_bad_inputs(argv, match, capsys):
 
 
 def test_a_random_worlds_obstacles_are_drawn_per_trial():
-    import jax
-
     import uavjax.envs as envs
-    from uavjax.baselines import bug2
 
-    def pillar_pixels(num_pillars):
-        env = envs.make(scenario="random", wind=False, episode_length=2,
-                        num_pillars=num_pillars, pillar_radius=(0.8, 0.8))
-        fn, init = bug2.make_policy(env)
-        rec = video.record(env, fn, init, None, jax.random.split(jax.random.PRNGKey(0), 1))
+    env = envs.make(scenario="random", wind=False, episode_length=2, num_pillars=(8, 8),
+                    pillar_radius=(0.8, 0.8))
+    rec = video.record(env, still, no_carry, None, jax.random.split(jax.random.PRNGKey(0), 1))
+    assert int(rec.layout.active.sum()) >= 6  # (a slot may find no room)
+
+    def pillar_pixels(rec):
         image = next(video.frames(env, rec, height=120, width=160, hold=0)).astype(int)
         r, g, b = image[..., 0], image[..., 1], image[..., 2]
         brown = (r > 90) & (r - b > 50) & (g < 0.85 * r)  # the pillars' material, lit
         return int(brown.sum())
 
-    with_pillars, without = pillar_pixels((8, 8)), pillar_pixels((0, 0))  # (rays look alike)
+    empty = rec.replace(layout=rec.layout.replace(active=np.zeros_like(rec.layout.active)))
+    with_pillars, without = pillar_pixels(rec), pillar_pixels(empty)  # the same flight
     assert with_pillars > 2 * without and with_pillars - without > 500

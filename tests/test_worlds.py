@@ -101,11 +101,12 @@ def test_starts_and_targets_keep_clear_of_every_obstacle():
     assert np.all(layout.world < worlds.HELD_OUT)  # training's range
 
 
-def test_held_out_world_ids_and_the_same_id_the_same_world():
-    kw = dict(scenario="random", wind=False)
+def test_held_out_world_ids_and_the_same_id_the_same_world(world_env):
     keys = jax.random.split(jax.random.PRNGKey(3), 64)
-    train = jax.vmap(envs.make(**kw).reset)(keys).info["layout"]
-    held = jax.vmap(envs.make(held_out_worlds=True, **kw).reset)(keys).info["layout"]
+    train = world_env[1](keys).info["layout"]
+    # held out, and never scenario 2's risers even where training would mix them in
+    held_env = envs.make(scenario="random", wind=False, held_out_worlds=True, riser_worlds=1.0)
+    held = jax.jit(jax.vmap(held_env.reset))(keys).info["layout"]
     assert np.all(np.asarray(train.world) < worlds.HELD_OUT)
     assert np.all(np.asarray(held.world) >= worlds.HELD_OUT)
     again = worlds.sample(held.world[5], (0, 8), (0.3, 0.8), (0, 0), (0.3, 0.6),
@@ -167,23 +168,21 @@ def test_one_target_is_the_paper_env_unchanged():
     assert dataclasses.replace(env.config, nav_targets=1) == env.config
 
 
-def test_riser_worlds_mix_scenario_2_into_training_but_never_into_held_out_worlds():
+def test_riser_worlds_mix_scenario_2_into_training(world_env):
+    """A fraction `riser_worlds` of the training layouts are scenario 2's risers, the rest
+    the family's own (held-out worlds never: test_held_out_world_ids_...)."""
     keys = jax.random.split(jax.random.PRNGKey(7), 256)
-    layouts = {}
-    for frac, held in ((0.0, False), (0.5, False), (1.0, False), (1.0, True)):
-        env = envs.make(scenario="random", wind=False, riser_worlds=frac,
-                        held_out_worlds=held)
-        layouts[frac, held] = jax.device_get(jax.jit(jax.vmap(env.reset))(keys).info["layout"])
+    plain = jax.device_get(world_env[1](keys).info["layout"])
+    env = envs.make(scenario="random", wind=False, riser_worlds=0.5)
+    mixed = jax.device_get(jax.jit(jax.vmap(env.reset))(keys).info["layout"])
     risers = jax.device_get(worlds.risers())
-    is_risers = {k: (v.world == -1) & np.all(v.active == risers.active, axis=1)
-                 & np.all(np.where(risers.active, v.xy == risers.xy, True).all(-1), axis=1)
-                 for k, v in layouts.items()}
-    assert not is_risers[0.0, False].any() and is_risers[1.0, False].all()
-    assert 0.4 < is_risers[0.5, False].mean() < 0.6  # 256 draws of a fair coin
-    assert not is_risers[1.0, True].any()  # held-out worlds stay the family's own
-    assert np.all(layouts[1.0, True].world >= worlds.HELD_OUT)
-    mixed = layouts[0.5, False]  # the other half are the family's layouts, unchanged
-    np.testing.assert_array_equal(mixed.world[~is_risers[0.5, False]],
-                                  layouts[0.0, False].world[~is_risers[0.5, False]])
+    is_risers = ((mixed.world == -1) & np.all(mixed.active == risers.active, axis=1)
+                 & np.all(mixed.xy == risers.xy, axis=(1, 2))
+                 & np.all(mixed.size[:, :4] == risers.size[:4], axis=1))
+    assert 0.4 < is_risers.mean() < 0.6  # 256 draws of a fair coin
+    assert not np.any(plain.world == -1)
+    for field in ("xy", "size", "active", "world"):  # the others: the family's, unchanged
+        np.testing.assert_array_equal(getattr(mixed, field)[~is_risers],
+                                      getattr(plain, field)[~is_risers])
     with pytest.raises(ValueError, match="riser_worlds"):
         envs.make(scenario="random", riser_worlds=1.5)

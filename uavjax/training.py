@@ -238,12 +238,18 @@ def make_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None,
                    mesh=sharding.make_mesh(devices))
 
 
+def shared_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None,
+                   devices: int | None = None) -> Trainer:
+    """The Trainer that `train` and `train_group` use for `config` (resolved), kept per
+    config less its seed, length, evaluation period and init_from (the trainer takes the
+    seed as an argument; the others belong to the Python loop and the initial state): runs
+    of one shape in one process (a resume, other seeds, the tests) compile once."""
+    return _trainer(dataclasses.replace(config, seed=0, total_steps=1, eval_every=1,
+                                        init_from=None), env, devices)
+
+
 @functools.lru_cache(maxsize=8)
 def _trainer(config: TrainConfig, env: envs.UAVNavEnv | None, devices: int | None) -> Trainer:
-    """The trainers of `train`, kept by config less its seed, length, evaluation period and
-    init_from (the trainer takes the seed as an argument; the others are the Python loop's,
-    init_from the initial state's): runs of one shape in one process (a resume, other
-    seeds, the tests) compile once."""
     return make_trainer(config, env, devices)
 
 
@@ -333,8 +339,7 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
         except OSError as err:
             raise checkpoint.CheckpointError(f"run directory {run_dir} is unusable "
                                              f"({err.strerror})") from None
-    trainer = _trainer(dataclasses.replace(cfg, seed=0, total_steps=1, eval_every=1,
-                                           init_from=None), env, devices)
+    trainer = shared_trainer(cfg, env, devices)
     ts = trainer.init(seeds)
     eval_keys = trainer.eval_keys(seeds)
     if sources:
