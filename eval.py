@@ -162,6 +162,11 @@ def single(prog: str, args, env_fields: dict, run_dir: Path | None) -> int:
         names.append(f"{stem}.{fmt}")
     cli.check_new_output(prog, out, "output folder", args.overwrite, names)
     env = cli.make_env(prog, fields)
+    if args.video:  # no GL context: one line now, not after the evaluation
+        try:
+            video.check_renderer(env)
+        except video.RenderError as err:
+            cli.fail(prog, str(err))
     result = _evaluate(prog, env, args, policy, run_dir)
     print(protocol.format_result(result))
     written = [protocol.write_json([result], out / f"{stem}.json"),

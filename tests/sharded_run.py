@@ -18,7 +18,7 @@ def max_diff(a, b) -> float:
                if np.size(x) else 0.0 for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
 
 
-def compare(seeds, env, cfg, chunks):
+def compare(seeds, env, cfg, chunks, evaluate=True):
     # train()'s own trainers: train_and_resume compiles nothing again
     one = training.shared_trainer(cfg, env, devices=1)
     two = training.shared_trainer(cfg, env, devices=2)
@@ -37,6 +37,8 @@ def compare(seeds, env, cfg, chunks):
     report["done_equal"] = bool(np.array_equal(out_a["done"], out_b["done"]))
     report["learned"] = float(out_a["learned"])
     report["sharded_after"] = len(b.env_state.obs.sharding.device_set)
+    if not evaluate:
+        return report
     ev_a = one.evaluate(a.params.actor, one.eval_keys(seeds))
     ev_b = two.evaluate(b.params.actor, two.eval_keys(seeds))
     report["eval_return"] = max_diff(ev_a.ret, ev_b.ret)
@@ -76,7 +78,7 @@ def main(real: bool) -> None:
 
         cfg = dataclasses.replace(TINY, env=NEAR, learning_starts=0).resolve()
         env = envs.UAVNavEnv(cfg.env)
-        out["envs"] = compare([0], env, cfg, chunks=2)
+        out["envs"] = compare([0], env, cfg, chunks=2, evaluate=False)  # (the stub's does)
     else:
         cfg = dataclasses.replace(TINY, learning_starts=0).resolve()
         env = StubEnv(cfg.env)

@@ -1,8 +1,7 @@
 """Command lines: bad input is one clear line and exit code 2 (in-process, fast; and through
 real subprocesses, so no traceback hides behind `main`); options come from the config
-tree; train.py with --seeds end to end (slow; the one-seed run is in test_training)."""
+tree (train.py end to end: test_training for one seed, test_seeds for --seeds)."""
 
-import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -144,31 +143,6 @@ def as_options(cfg: TrainConfig) -> list[str]:
         else:
             out += [cli.flag(name), *map(str, value if isinstance(value, tuple) else [value])]
     return out
-
-
-@pytest.mark.slow
-def test_train_seeds_trains_a_group_and_resume_continues_it(tmp_path, capsys, monkeypatch):
-    """`--seeds` through train.py (in the stub env, TINY's sizes): one run directory per
-    seed, and `--resume GROUP` continues every seed; `--seeds` with it is refused."""
-    from stub_env import TINY, StubEnv
-    from uavjax import training
-
-    real = training.train_group
-    monkeypatch.setattr(training, "train_group", lambda cfg, *a, **kw: real(
-        cfg, *a, env=StubEnv(cfg.env), **kw))
-    group = tmp_path / "group"
-    short = dataclasses.replace(TINY, total_steps=2 * 16 * 8)
-    assert train_py.main([*as_options(short), "--seeds", "4,2", "--run-dir", str(group),
-                          "--no-progress"]) == 0
-    assert "seeds 4,2 ->" in capsys.readouterr().out
-    assert training.group_seeds(group) == [2, 4]
-    assert train_py.main(["--resume", str(group), "--total-steps", str(TINY.total_steps),
-                          "--no-progress"]) == 0
-    for s in (2, 4):
-        assert checkpoint.latest_step(group / f"seed{s}") == TINY.total_steps
-        assert checkpoint.read_config(group / f"seed{s}").seed == s
-    assert "drop --seeds" in one_line_exit_2(
-        train_py.main, ["--resume", str(group), "--seeds", "2,4"], capsys)
 
 
 def test_train_paper_skips_finished_seeds_and_resumes_unfinished_ones(tmp_path, capsys,

@@ -1,7 +1,7 @@
 """The seed axis (training.train_group, `train.py --seeds`): seed k of a group starts where
 the one-seed run of seed k starts and follows it as far as floating point allows; a group
-resumes all its seeds, also after a kill between two seeds' checkpoint writes. In the stub
-env (fast)."""
+resumes all its seeds, also after a kill between two seeds' checkpoint writes; train.py
+--seeds end to end. In the stub env."""
 
 import csv
 import dataclasses
@@ -10,7 +10,9 @@ import jax
 import numpy as np
 import pytest
 
+import train as train_py
 from stub_env import TINY, StubEnv
+from test_cli import as_options, one_line_exit_2
 from uavjax import checkpoint, training
 
 SEEDS = (3, 0, 5)
@@ -108,6 +110,29 @@ def test_group_writes_a_normal_run_per_seed_and_resumes_after_a_kill(tmp_path, m
         for x, y in zip(jax.tree.leaves(checkpoint.restore_state(a, template)[1]),
                         jax.tree.leaves(checkpoint.restore_state(b, template)[1])):
             np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.slow
+def test_train_seeds_trains_a_group_and_resume_continues_it(tmp_path, capsys, monkeypatch):
+    """`--seeds` through train.py (in the stub env, TINY's sizes and SEEDS' count: the
+    trainer of the group tests above): one run directory per seed, and `--resume GROUP`
+    continues every seed; `--seeds` with it is refused."""
+    real = training.train_group
+    monkeypatch.setattr(training, "train_group", lambda cfg, *a, **kw: real(
+        cfg, *a, env=StubEnv(cfg.env), **kw))
+    group = tmp_path / "group"
+    short = dataclasses.replace(TINY, total_steps=2 * 16 * 8)
+    assert train_py.main([*as_options(short), "--seeds", "3,0,5", "--run-dir", str(group),
+                          "--no-progress"]) == 0
+    assert "seeds 3,0,5 ->" in capsys.readouterr().out
+    assert training.group_seeds(group) == sorted(SEEDS)
+    assert train_py.main(["--resume", str(group), "--total-steps", str(TINY.total_steps),
+                          "--no-progress"]) == 0
+    for s in SEEDS:
+        assert checkpoint.latest_step(group / f"seed{s}") == TINY.total_steps
+        assert checkpoint.read_config(group / f"seed{s}").seed == s
+    assert "drop --seeds" in one_line_exit_2(
+        train_py.main, ["--resume", str(group), "--seeds", "0,3"], capsys)
 
 
 def test_a_group_refuses_repeated_seeds_and_a_taken_directory(tmp_path):

@@ -34,7 +34,9 @@ def check(r: dict, axis: int, shard_shape: list[int], rtol: float) -> None:
     assert r["init"] == 0.0 and r["learned"] > 0  # the chunks ran updates
     # float32 rounding only: a split sum adds its parts in another order
     assert r["params"] <= rtol * r["params_scale"] and r["obs"] <= 1e-4
-    assert r["done_equal"] and r["eval_success_equal"] and r["eval_return"] <= 1e-3
+    assert r["done_equal"]
+    if "eval_return" in r:  # the evaluation split over the devices too
+        assert r["eval_success_equal"] and r["eval_return"] <= 1e-3
 
 
 @pytest.mark.slow

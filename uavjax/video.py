@@ -91,6 +91,12 @@ def _renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer
                           "on a headless machine set MUJOCO_GL=egl or MUJOCO_GL=osmesa") from None
 
 
+def check_renderer(env) -> None:
+    """RenderError (one line) unless an offscreen OpenGL context opens for `env`'s model:
+    what a video needs, checked before the trials are flown."""
+    _renderer(env.mj_model, 16, 16).close()
+
+
 def _add(scene: mujoco.MjvScene) -> mujoco.MjvGeom | None:
     if scene.ngeom >= scene.maxgeom:
         return None
