@@ -27,6 +27,7 @@ def group(cfg, run_dir, seeds=SEEDS, **kw):
     return training.train_group(cfg, seeds, run_dir, progress=False, env=StubEnv(cfg.env), **kw)
 
 
+@pytest.mark.slow  # (the fast tier keeps the seed axis' branch, tracing and refusal tests)
 def test_seed_k_of_a_group_starts_as_the_one_seed_run_and_follows_it():
     cfg = dataclasses.replace(TINY, learning_starts=0).resolve()
     trainer = training.make_trainer(cfg, StubEnv(cfg.env))
@@ -139,9 +140,9 @@ def test_a_group_refuses_repeated_seeds_and_a_taken_directory(tmp_path):
     with pytest.raises(ValueError, match="distinct"):
         group(TINY, tmp_path, seeds=(1, 1))
     cfg = dataclasses.replace(TINY, total_steps=2 * 16 * 8)
-    group(cfg, tmp_path, seeds=(0, 1))
+    group(cfg, tmp_path, seeds=(0, 1, 2))  # as many seeds as SEEDS: the same trainer
     with pytest.raises(checkpoint.CheckpointError, match="already holds a run"):
-        group(cfg, tmp_path, seeds=(1, 2))
+        group(cfg, tmp_path, seeds=(2, 3, 4))
 
 
 def _conds(jaxpr) -> int:

@@ -17,6 +17,7 @@ SHORT = ["--approach", "bug2", "--scenario", "1", "--trials", "3", "--episode-le
 HOLD = 5  # video.frames' default
 
 
+@pytest.mark.slow  # BUG2 compiled for eval.py --video; the fast tier films a hovering drone
 def test_bug2_video_is_the_evaluations_trials(tmp_path):
     out = tmp_path / "out"
     assert eval_py.main(SHORT + ["--video", "--video-trials", "2", "--video-format", "gif",
