@@ -69,22 +69,24 @@ def train_and_resume(env, cfg) -> dict:
             "steps": [r["step"] for r in two]}
 
 
-def main(real: bool) -> None:
+def main(parts: list[str]) -> None:
+    """`parts`: "stub" and/or "real" (one process for both: one JAX start, one import)."""
     assert len(jax.devices()) == 2, jax.devices()
     out = {}
-    if real:
+    if "real" in parts:
         from conftest import NEAR
         import uavjax.envs as envs
 
         cfg = dataclasses.replace(TINY, env=NEAR, learning_starts=0).resolve()
         env = envs.UAVNavEnv(cfg.env)
-        out["envs"] = compare([0], env, cfg, chunks=2, evaluate=False)  # (the stub's does)
-    else:
+        # no evaluation compared here: the stub's covers the evaluation split
+        out["real"] = {"envs": compare([0], env, cfg, chunks=2, evaluate=False)}
+    if "stub" in parts:
         cfg = dataclasses.replace(TINY, learning_starts=0).resolve()
         env = StubEnv(cfg.env)
-        out["envs"] = compare([0], env, cfg, chunks=3)  # one seed: its 8 envs split
-        out["seeds"] = compare([0, 1], env, cfg, chunks=3)  # two seeds: one per device
-        out["train"] = train_and_resume(env, cfg)
+        out["stub"] = {"envs": compare([0], env, cfg, chunks=3),  # one seed: its 8 envs split
+                       "seeds": compare([0, 1], env, cfg, chunks=3),  # two: one per device
+                       "train": train_and_resume(env, cfg)}
     try:
         training.check_devices(2, 3, 9)
     except ValueError as err:
@@ -93,4 +95,4 @@ def main(real: bool) -> None:
 
 
 if __name__ == "__main__":
-    main(real="--real" in sys.argv)
+    main(sys.argv[1:] or ["stub", "real"])

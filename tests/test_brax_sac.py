@@ -26,13 +26,13 @@ def test_brax_sac_runs_on_our_env():
         batch_size=16,
         min_replay_size=32,
         max_replay_size=1024,
-        num_evals=2,
+        num_evals=1,  # one evaluation, after training (brax compiles each one anew)
         seed=0,
         network_factory=functools.partial(sac_networks.make_sac_networks,
                                           hidden_layer_sizes=(16, 16)),
         progress_fn=lambda step, m: progress.append((step, m)),
     )
-    assert len(progress) == 2 and progress[-1][0] >= 256
+    assert len(progress) == 1 and progress[-1][0] >= 256
     for key in ("eval/episode_reward", "training/critic_loss", "training/actor_loss"):
         assert np.isfinite(float(progress[-1][1][key])), key
     policy = make_policy(params, deterministic=True)

@@ -27,7 +27,7 @@ def group(cfg, run_dir, seeds=SEEDS, **kw):
     return training.train_group(cfg, seeds, run_dir, progress=False, env=StubEnv(cfg.env), **kw)
 
 
-@pytest.mark.slow  # (the fast tier keeps the seed axis' branch, tracing and refusal tests)
+@pytest.mark.slow  # (the fast tier keeps the seed axis' branch and refusal tests)
 def test_seed_k_of_a_group_starts_as_the_one_seed_run_and_follows_it():
     cfg = dataclasses.replace(TINY, learning_starts=0).resolve()
     trainer = training.make_trainer(cfg, StubEnv(cfg.env))
@@ -169,6 +169,7 @@ def test_the_seed_axis_keeps_every_branch_a_branch():
     assert counts[0] == counts[1] >= 3, counts
 
 
+@pytest.mark.slow  # tracing the MJX step alone takes about 15 s
 def test_the_real_env_traces_through_a_group():
     """The MJX env's state (zero-size leaves included) through the seeds' flat env batch:
     shapes only (jax.eval_shape traces, compiles nothing)."""

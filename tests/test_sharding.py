@@ -39,21 +39,26 @@ def check(r: dict, axis: int, shard_shape: list[int], rtol: float) -> None:
         assert r["eval_success_equal"] and r["eval_return"] <= 1e-3
 
 
+@pytest.fixture(scope="module")
+def two_devices() -> dict:
+    """The stub's and the real env's comparisons, from one subprocess."""
+    return run_two_devices("stub", "real")
+
+
 @pytest.mark.slow
-def test_sharded_equals_single_device_in_the_stub():
-    r = run_two_devices()
+def test_sharded_equals_single_device_in_the_stub(two_devices):
+    r = two_devices["stub"]
     check(r["envs"], axis=1, shard_shape=[1, 4, 10], rtol=1e-5)  # one seed, its envs split
     check(r["seeds"], axis=0, shard_shape=[1, 8, 10], rtol=1e-5)  # a seed per device
-    assert "cannot split 3 seed(s) x 9 envs over 2 devices" in r["refused"]
+    assert "cannot split 3 seed(s) x 9 envs over 2 devices" in two_devices["refused"]
     t = r["train"]  # train() split over two devices, stopped halfway and resumed
     assert t["rows"] == [3, 3] and t["steps"] == ["0", "256", "512"]
     assert all(a == b for a, b in t["eval_success"])
 
 
 @pytest.mark.slow
-def test_sharded_equals_single_device_in_the_real_env():
-    r = run_two_devices("--real")
-    check(r["envs"], axis=1, shard_shape=[1, 4, 26], rtol=1e-4)
+def test_sharded_equals_single_device_in_the_real_env(two_devices):
+    check(two_devices["real"]["envs"], axis=1, shard_shape=[1, 4, 26], rtol=1e-4)
 
 
 def test_more_devices_than_the_machine_has_is_one_line(tmp_path, capsys):

@@ -31,6 +31,11 @@ def train(cfg, run_dir, **kw):
     return training.train(cfg, run_dir, progress=False, env=StubEnv(cfg.env), **kw)
 
 
+def types(tree) -> list:
+    """Every leaf's shape, dtype and weak type: what the jitted chunk is compiled for."""
+    return [jax.typeof(x) for x in jax.tree.leaves(tree)]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("algo", ["td3", "sac"])
 def test_short_run_learns_to_reach_near_targets(algo, tmp_path):
@@ -83,9 +88,11 @@ def test_every_algorithm_and_net_trains_without_nan(algo, net):
     cfg = dataclasses.replace(TINY, algo=algo, net=net, learning_starts=0).resolve()
     trainer = training.make_trainer(cfg, StubEnv(cfg.env))
     ts = trainer.init()
+    fresh = types(ts)
     learned = 0
     for _ in range(3):
         ts, out = trainer.chunk(ts)
+        assert types(ts) == fresh  # the next chunk runs the same compiled program
         assert out["finite"].tolist() == [True] and float(out["learned"]) > 0
         learned += int(out["learned"])
         for key in training.LOSSES:
@@ -137,6 +144,9 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path, monkeypatch):
     _, b = checkpoint.restore_state(killed, template)
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
         np.testing.assert_array_equal(x, y)
+    # A restored state has a fresh state's types (none weakly typed): a resume or
+    # --init-from runs the chunk that the fresh run compiled, not a second compile.
+    assert types(b) == types(template)
     # The run is done: a fresh start there is refused.
     with pytest.raises(checkpoint.CheckpointError, match="already holds a run"):
         train(TINY, whole)

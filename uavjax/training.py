@@ -134,9 +134,11 @@ class Trainer:
                            env_steps=zeros, updates=zeros,
                            ep_return=jnp.zeros((seeds, cfg.num_envs)))
         # Distinct buffers for every leaf (targets start equal to the online nets), since
-        # the chunk donates the whole state.
-        return sharding.constrain_state(self.mesh,
-                                        jax.tree.map(lambda x: jnp.array(x, copy=True), ts))
+        # the chunk donates the whole state; none weakly typed (a Python scalar's type), so
+        # that a state restored from a checkpoint or after a chunk has the same types and
+        # the chunk compiles once for a fresh run, a resume and --init-from alike.
+        return sharding.constrain_state(self.mesh, jax.tree.map(
+            lambda x: jnp.array(x, dtype=x.dtype, copy=True), ts))
 
     def _env(self, fn, *args):
         """`fn` of the batched training env on (seeds, envs, ...) arguments: the seeds'
