@@ -2,6 +2,7 @@
 
     python eval.py --run-dir runs/3DDC-D-s2-nav [--scenario 2] [--task waypoint] [--trials 100]
     python eval.py --approach bug2 [--scenario 2] [--task nav]
+    python eval.py --run-dir RUN --step N --seed 1    (checkpoint N on another trial set)
     python eval.py --run-dir RUN --video [--video-trials 3] [--video-format gif]
     python eval.py --paper [--runs runs] [--run-dir DIR ...] [--out runs/paper]
     python eval.py --held-out [--run-dir DIR ...] [--trials 100] [--out runs/held-out]
@@ -48,6 +49,9 @@ def main(argv: list[str] | None = None) -> int:
                         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--run-dir", action="append", default=[], type=Path,
                         help="a training run (with --paper: may repeat)")
+    parser.add_argument("--step", type=cli.positive_int, default=None, metavar="N",
+                        help="the run's checkpoint N (default its latest; a run trained with "
+                             "--keep-checkpoints holds every one)")
     parser.add_argument("--approach", default=None,
                         help="bug2 (or 3DBUG2); with --run-dir, a check of the run's approach")
     parser.add_argument("--trials", type=cli.positive_int, default=100, help="default 100")
@@ -89,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.paper or args.video or args.approach is not None or "scenario" in env:
             cli.fail(parser.prog, "--held-out flies BUG2 and the --run-dirs in random worlds: "
                                   "drop --paper, --video, --approach and --scenario")
+        if args.step is not None and len(args.run_dir) != 1:
+            cli.fail(parser.prog, "--step picks a checkpoint of one --run-dir")
         return held_out(parser.prog, args, env | {"scenario": "random",
                                                   "held_out_worlds": True})
     if args.paper:
@@ -98,6 +104,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.video:
             cli.fail(parser.prog, "--video films one evaluation: give --run-dir RUN or "
                                   "--approach bug2 instead of --paper")
+        if args.step is not None:
+            cli.fail(parser.prog, "--paper evaluates each run's latest checkpoint: drop --step")
         return paper(parser.prog, args, env)
     if args.runs is not None:
         cli.fail(parser.prog, "--runs goes with --paper")
@@ -110,12 +118,12 @@ def main(argv: list[str] | None = None) -> int:
     return single(parser.prog, args, env, None if bug2 else args.run_dir[0])
 
 
-def _load(prog: str, run_dir: Path):
+def _load(prog: str, run_dir: Path, step: int | None = None):
     from uavjax import checkpoint
     from uavjax.policy import load_policy
 
     try:
-        return load_policy(run_dir)
+        return load_policy(run_dir, step)
     except checkpoint.CheckpointError as err:
         cli.fail(prog, str(err))
 
@@ -136,7 +144,9 @@ def single(prog: str, args, env_fields: dict, run_dir: Path | None) -> int:
     if args.approach is not None and args.approach not in BUG2_NAMES + tuple(APPROACHES):
         cli.fail(prog, f"unknown approach {args.approach!r}: choose bug2 or one of "
                        f"{', '.join(APPROACHES)}")
-    policy = None if run_dir is None else _load(prog, run_dir)
+    if args.step is not None and run_dir is None:
+        cli.fail(prog, "--step picks a checkpoint of --run-dir RUN")
+    policy = None if run_dir is None else _load(prog, run_dir, args.step)
     if policy is not None and args.approach is not None:
         if approach_of(policy.config) != args.approach:
             cli.fail(prog, f"{run_dir} is a {approach_of(policy.config)} run, not "
@@ -145,7 +155,8 @@ def single(prog: str, args, env_fields: dict, run_dir: Path | None) -> int:
     fields = {"task": "nav"} | env_fields | {"scenario": scenario}
     approach = approach_of(policy.config) if policy else protocol.BUG2
     out = args.out or (run_dir / "eval" if run_dir is not None else Path("runs") / protocol.BUG2)
-    stem = f"{approach}-s{scenario}-{fields['task']}-seed{args.seed}"
+    stem = (f"{approach}-s{scenario}-{fields['task']}-seed{args.seed}"
+            + ("" if args.step is None else f"-step{args.step}"))
     names = [f"{stem}.{ext}" for ext in ("json", "csv") + (() if args.no_figure else ("png",))]
     if scenario == "random" and not args.no_figure:
         names.append(f"{stem}-obstacles.png")
@@ -205,7 +216,7 @@ def held_out(prog: str, args, env_fields: dict) -> int:
     out = args.out or HELD_OUT
     cli.check_new_output(prog, out, "output folder", args.overwrite)
     env = cli.make_env(prog, {"task": "nav"} | env_fields)
-    entries = [(None, None)] + [(_load(prog, d), d) for d in args.run_dir]
+    entries = [(None, None)] + [(_load(prog, d, args.step), d) for d in args.run_dir]
     results = []
     for policy, run_dir in entries:
         r = _evaluate(prog, env, args, policy, run_dir)

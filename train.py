@@ -24,8 +24,8 @@ from pathlib import Path
 
 from uavjax import cli
 
-# The only option that --resume may change.
-_RESUMABLE = {"total_steps"}
+# The options that --resume may change (neither touches the training state).
+_RESUMABLE = {"total_steps", "keep_checkpoints"}
 
 
 def _parser() -> tuple[cli.Parser, list[str]]:
@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
                 if name not in _RESUMABLE:
                     cli.fail(prog, f"{run_dir} was trained with {name}={old!r}, not {new!r}; "
                                    f"--resume takes the run's options (only --total-steps "
-                                   f"may change)")
+                                   f"and --keep-checkpoints may change)")
             config = wanted
         else:
             config = cli.build_config(TrainConfig, given).resolve()

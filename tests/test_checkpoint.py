@@ -6,6 +6,7 @@ import dataclasses
 import errno
 import json
 
+import jax
 import numpy as np
 import orbax.checkpoint as ocp
 import pytest
@@ -74,6 +75,42 @@ def test_only_the_latest_checkpoint_keeps_the_replay_buffer(tmp_path):
     sizes = checkpoint.size_bytes(tmp_path)
     obs_bytes = cfg.buffer_size * STUB.num_beams * 4
     assert sizes[512] > sizes[256] + obs_bytes  # the buffer's observations at least
+
+
+def test_keep_checkpoints_keeps_every_policy_and_eval_picks_one(tmp_path, capsys):
+    """--keep-checkpoints: every checkpoint stays (the buffer only in the latest), and
+    load_policy / eval.py --step read any of them; a step the run lacks is one line."""
+    import eval as eval_py
+    from test_cli import one_line_exit_2
+    from uavjax.policy import load_policy
+
+    cfg = dataclasses.replace(TINY, eval_every=16 * 8)  # a checkpoint after every chunk
+    every, two = tmp_path / "every", tmp_path / "two"
+    training.train(dataclasses.replace(cfg, keep_checkpoints=True), every, progress=False,
+                   env=StubEnv())
+    training.train(cfg, two, progress=False, env=StubEnv())
+    assert checkpoint.all_steps(every) == [128, 256, 384, 512]
+    assert checkpoint.all_steps(two) == [384, 512]
+    with_buffer = [s for s in checkpoint.all_steps(every)
+                   if (every / "checkpoints" / str(s) / checkpoint.BUFFER).exists()]
+    assert with_buffer == [512]
+    first, last = load_policy(every, step=128), load_policy(every)
+    assert (first.step, last.step) == (128, 512)
+
+    def flat(policy):
+        return np.concatenate([np.ravel(x) for x in jax.tree.leaves(policy.params)])
+
+    assert not np.array_equal(flat(first), flat(last))  # trained in between
+    # the same run without the option: the same policy at the steps both hold
+    np.testing.assert_array_equal(flat(load_policy(every, step=384)),
+                                  flat(load_policy(two, step=384)))
+    with pytest.raises(checkpoint.CheckpointError,
+                       match=r"no checkpoint 128 in .* \(its checkpoints: 384, 512\)"):
+        load_policy(two, step=128)
+    line = one_line_exit_2(eval_py.main, ["--run-dir", str(two), "--step", "128"], capsys)
+    assert "no checkpoint 128" in line
+    line = one_line_exit_2(eval_py.main, ["--approach", "bug2", "--step", "128"], capsys)
+    assert "--step picks a checkpoint of --run-dir RUN" in line
 
 
 def test_a_full_disk_ends_the_run_in_one_line_and_keeps_the_last_checkpoint(tmp_path,

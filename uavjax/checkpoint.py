@@ -10,8 +10,8 @@ Layout of a run directory:
     progress.csv, episodes.csv, tb/   logs (uavjax.runlog)
 
 orbax writes each step to a temporary folder and renames it when complete, so a run killed
-while saving keeps its previous checkpoint. Two steps are kept; only the latest keeps its
-replay buffer (the bulk of a checkpoint: 250 MB at the defaults): once a new step is
+while saving keeps its previous checkpoint. Two steps are kept (every step with
+`keep_checkpoints`); only the latest keeps its replay buffer (the bulk of a checkpoint: 250 MB at the defaults): once a new step is
 complete, the older one's `buffer` item is deleted, so it still holds the params, optimiser
 and env states and the policy. Leaves are keyed by path, not position: a checkpoint written
 before a field was added to the state restores, the new field taking its initial value (and
@@ -52,8 +52,8 @@ class CheckpointWriteError(RuntimeError):
     """A checkpoint could not be written (a full disk, say); the previous one is intact."""
 
 
-def _manager(run_dir: Path, create: bool) -> ocp.CheckpointManager:
-    options = ocp.CheckpointManagerOptions(max_to_keep=2, create=create)
+def _manager(run_dir: Path, create: bool, keep_all: bool = False) -> ocp.CheckpointManager:
+    options = ocp.CheckpointManagerOptions(max_to_keep=None if keep_all else 2, create=create)
     return ocp.CheckpointManager((run_dir / "checkpoints").absolute(), options=options)
 
 
@@ -63,6 +63,15 @@ def latest_step(run_dir: str | Path) -> int | None:
         return None
     with _manager(Path(run_dir), create=False) as mngr:
         return mngr.latest_step()
+
+
+def all_steps(run_dir: str | Path) -> list[int]:
+    """The steps of the run's complete checkpoints, in order."""
+    path = Path(run_dir) / "checkpoints"
+    if not path.is_dir():
+        return []
+    with _manager(Path(run_dir), create=False) as mngr:
+        return sorted(mngr.all_steps())
 
 
 def path_key(path: tuple) -> str:
@@ -100,7 +109,7 @@ def save(run_dir: str | Path, step: int, state: Any, actor_params: Any,
     run_dir = Path(run_dir)
     rest, buffer = _split(state)
     try:
-        with _quiet_orbax(), _manager(run_dir, create=True) as mngr:
+        with _quiet_orbax(), _manager(run_dir, True, config.keep_checkpoints) as mngr:
             items = dict(state=ocp.args.StandardSave(rest),
                          policy=ocp.args.StandardSave(actor_params),
                          config=ocp.args.JsonSave(config.to_json()))
@@ -160,9 +169,13 @@ def _restore(run_dir: Path, item: str, args: Any, problem: str,
              step: int | None = None) -> tuple[int, Any]:
     """(step, item) of checkpoint `step` (default the latest); any orbax error becomes one
     CheckpointError line: "checkpoint <step> in <run_dir> <problem> (<error>)"."""
-    step = latest_step(run_dir) if step is None else step
     if step is None:
-        raise CheckpointError(f"no checkpoint in {run_dir}")
+        step = latest_step(run_dir)
+        if step is None:
+            raise CheckpointError(f"no checkpoint in {run_dir}")
+    elif step not in all_steps(run_dir):
+        held = ", ".join(map(str, all_steps(run_dir))) or "none"
+        raise CheckpointError(f"no checkpoint {step} in {run_dir} (its checkpoints: {held})")
     try:
         with _manager(run_dir, create=False) as mngr:
             return step, mngr.restore(step, args=ocp.args.Composite(**{item: args}))[item]
@@ -171,10 +184,10 @@ def _restore(run_dir: Path, item: str, args: Any, problem: str,
                               f"({_cause(err)})") from None
 
 
-def read_config(run_dir: str | Path) -> TrainConfig:
-    """The TrainConfig of the run's latest checkpoint."""
+def read_config(run_dir: str | Path, step: int | None = None) -> TrainConfig:
+    """The TrainConfig of checkpoint `step` (default the latest)."""
     run_dir = Path(run_dir)
-    step, data = _restore(run_dir, "config", ocp.args.JsonRestore(), "is unreadable")
+    step, data = _restore(run_dir, "config", ocp.args.JsonRestore(), "is unreadable", step)
     try:
         return TrainConfig.from_json(data)
     except Exception as err:  # a config JSON that is not a TrainConfig
@@ -258,10 +271,11 @@ def restore_learner(run_dir: str | Path, template: Any) -> tuple[int, Any]:
     return restore_state(run_dir, template, report=missing)
 
 
-def restore_policy(run_dir: str | Path, template: Any) -> Any:
-    """The actor params of the latest checkpoint, checked against `template`'s shapes."""
+def restore_policy(run_dir: str | Path, template: Any, step: int | None = None) -> Any:
+    """The actor params of checkpoint `step` (default the latest), checked against
+    `template`'s shapes."""
     run_dir = Path(run_dir)
-    _, params = _restore(run_dir, "policy", ocp.args.StandardRestore(), "is unreadable")
+    _, params = _restore(run_dir, "policy", ocp.args.StandardRestore(), "is unreadable", step)
     want = jax.tree.map(np.shape, template)
     got = jax.tree.map(np.shape, params)
     if jax.tree.structure(want) != jax.tree.structure(got) or want != got:

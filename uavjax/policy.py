@@ -1,4 +1,5 @@
-"""`load_policy(run_dir)`: a trained actor as a jitted function, without the training code."""
+"""`load_policy(run_dir[, step])`: a trained actor as a jitted function, without the training
+code."""
 
 from __future__ import annotations
 
@@ -30,6 +31,8 @@ class Policy:
     apply: Callable
     initial_carry: Callable[..., Any]
     obs_size: int
+    step: int | None = None
+    """The checkpoint it came from (None: params given directly, `make_policy`)."""
 
     def __call__(self, obs: jnp.ndarray, carry: Any = None):
         if jnp.shape(obs)[-1] != self.obs_size:
@@ -40,15 +43,19 @@ class Policy:
         return self.apply(self.params, obs, carry)
 
 
-def load_policy(run_dir: str | Path) -> Policy:
-    """The latest checkpoint's actor; `checkpoint.CheckpointError` (one line) if unusable."""
+def load_policy(run_dir: str | Path, step: int | None = None) -> Policy:
+    """The actor of checkpoint `step` (default the latest; a run trained with
+    `keep_checkpoints` holds every one); `checkpoint.CheckpointError` (one line) if
+    unusable."""
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise checkpoint.CheckpointError(f"run directory not found: {run_dir}")
-    config = checkpoint.read_config(run_dir)
+    step = checkpoint.latest_step(run_dir) if step is None else step
+    config = checkpoint.read_config(run_dir, step)
     agent = make_agent(config)
     template, _ = jax.eval_shape(agent.init, jax.random.PRNGKey(0))
-    return make_policy(config, checkpoint.restore_policy(run_dir, template.actor))
+    params = checkpoint.restore_policy(run_dir, template.actor, step)
+    return dataclasses.replace(make_policy(config, params), step=step)
 
 
 def make_policy(config: TrainConfig, params: Any) -> Policy:

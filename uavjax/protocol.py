@@ -141,7 +141,8 @@ def evaluate(env, trials: int, seed: int, policy: Policy | None = None,
     else:
         check_policy(policy, env, run_dir)
         params, train_seed = policy.params, policy.config.seed
-        approach, step = approach_of(policy.config), checkpoint.latest_step(run_dir)
+        approach = approach_of(policy.config)
+        step = checkpoint.latest_step(run_dir) if policy.step is None else policy.step
     rollout = _rollout(env, trials, policy)
     tic = time.time()
     stats = jax.device_get(rollout(params, trial_key(seed)))

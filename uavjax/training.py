@@ -243,11 +243,12 @@ def make_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None,
 def shared_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None,
                    devices: int | None = None) -> Trainer:
     """The Trainer that `train` and `train_group` use for `config` (resolved), kept per
-    config less its seed, length, evaluation period and init_from (the trainer takes the
-    seed as an argument; the others belong to the Python loop and the initial state): runs
+    config less its seed, length, evaluation period, init_from and keep_checkpoints (the
+    trainer takes the seed as an argument; the others belong to the Python loop, the
+    initial state and the checkpoints): runs
     of one shape in one process (a resume, other seeds, the tests) compile once."""
     return _trainer(dataclasses.replace(config, seed=0, total_steps=1, eval_every=1,
-                                        init_from=None), env, devices)
+                                        init_from=None, keep_checkpoints=False), env, devices)
 
 
 @functools.lru_cache(maxsize=8)

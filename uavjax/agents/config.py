@@ -91,6 +91,10 @@ class TrainConfig:
     # Evaluation and logging.
     eval_every: int = _f(100_000, "transitions between evaluations, logs and checkpoints")
     eval_episodes: int = _f(64, "deterministic evaluation episodes (a fixed seeded set)")
+    keep_checkpoints: bool = _f(False, "keep every checkpoint, not only the last two (all but "
+                                "the latest without the replay buffer, about 4 MB each at "
+                                "the defaults): to choose one later on a validation set "
+                                "(eval.py --step N --seed 1)")
 
     def resolve(self) -> "TrainConfig":
         """Fill algo/net-dependent defaults and validate; one-line ValueError on bad values."""
