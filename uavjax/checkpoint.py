@@ -11,9 +11,9 @@ Layout of a run directory:
 
 orbax writes each step to a temporary folder and renames it when complete, so a run killed
 while saving keeps its previous checkpoint. Two steps are kept (every step with
-`keep_checkpoints`); only the latest keeps its replay buffer (the bulk of a checkpoint: 250 MB at the defaults): once a new step is
-complete, the older one's `buffer` item is deleted, so it still holds the params, optimiser
-and env states and the policy. Leaves are keyed by path, not position: a checkpoint written
+`keep_checkpoints`); only the latest keeps its replay buffer (the bulk of a checkpoint:
+250 MB at the defaults): once a new step is complete, the older ones' `buffer` items are
+deleted, so they still hold the params, optimiser and env states and the policy. Leaves are keyed by path, not position: a checkpoint written
 before a field was added to the state restores, the new field taking its initial value (and
 `restore_state` says which).
 """
