@@ -13,9 +13,9 @@ orbax writes each step to a temporary folder and renames it when complete, so a 
 while saving keeps its previous checkpoint. Two steps are kept (every step with
 `keep_checkpoints`); only the latest keeps its replay buffer (the bulk of a checkpoint:
 250 MB at the defaults): once a new step is complete, the older ones' `buffer` items are
-deleted, so they still hold the params, optimiser and env states and the policy. Leaves are keyed by path, not position: a checkpoint written
-before a field was added to the state restores, the new field taking its initial value (and
-`restore_state` says which).
+deleted, so they still hold the params, optimiser and env states and the policy. Leaves are
+keyed by path, not position: a checkpoint written before a field was added to the state
+restores, the new field taking its initial value (and `restore_state` says which).
 """
 
 from __future__ import annotations
