@@ -84,13 +84,11 @@ def test_keep_checkpoints_keeps_every_policy_and_eval_picks_one(tmp_path, capsys
     from test_cli import one_line_exit_2
     from uavjax.policy import load_policy
 
-    cfg = dataclasses.replace(TINY, eval_every=16 * 8)  # a checkpoint after every chunk
-    every, two = tmp_path / "every", tmp_path / "two"
-    training.train(dataclasses.replace(cfg, keep_checkpoints=True), every, progress=False,
-                   env=StubEnv())
-    training.train(cfg, two, progress=False, env=StubEnv())
+    # a checkpoint after every chunk (without the option the last two stay: the test above)
+    cfg = dataclasses.replace(TINY, eval_every=16 * 8, keep_checkpoints=True)
+    every = tmp_path / "every"
+    training.train(cfg, every, progress=False, env=StubEnv())
     assert checkpoint.all_steps(every) == [128, 256, 384, 512]
-    assert checkpoint.all_steps(two) == [384, 512]
     with_buffer = [s for s in checkpoint.all_steps(every)
                    if (every / "checkpoints" / str(s) / checkpoint.BUFFER).exists()]
     assert with_buffer == [512]
@@ -101,14 +99,11 @@ def test_keep_checkpoints_keeps_every_policy_and_eval_picks_one(tmp_path, capsys
         return np.concatenate([np.ravel(x) for x in jax.tree.leaves(policy.params)])
 
     assert not np.array_equal(flat(first), flat(last))  # trained in between
-    # the same run without the option: the same policy at the steps both hold
-    np.testing.assert_array_equal(flat(load_policy(every, step=384)),
-                                  flat(load_policy(two, step=384)))
     with pytest.raises(checkpoint.CheckpointError,
-                       match=r"no checkpoint 128 in .* \(its checkpoints: 384, 512\)"):
-        load_policy(two, step=128)
-    line = one_line_exit_2(eval_py.main, ["--run-dir", str(two), "--step", "128"], capsys)
-    assert "no checkpoint 128" in line
+                       match=r"no checkpoint 100 in .* \(its checkpoints: 128, 256, 384, 512\)"):
+        load_policy(every, step=100)
+    line = one_line_exit_2(eval_py.main, ["--run-dir", str(every), "--step", "100"], capsys)
+    assert "no checkpoint 100" in line
     line = one_line_exit_2(eval_py.main, ["--approach", "bug2", "--step", "128"], capsys)
     assert "--step picks a checkpoint of --run-dir RUN" in line
 

@@ -139,7 +139,7 @@ def test_train_seeds_trains_a_group_and_resume_continues_it(tmp_path, capsys, mo
 def test_a_group_refuses_repeated_seeds_and_a_taken_directory(tmp_path):
     with pytest.raises(ValueError, match="distinct"):
         group(TINY, tmp_path, seeds=(1, 1))
-    cfg = dataclasses.replace(TINY, total_steps=2 * 16 * 8)
+    cfg = dataclasses.replace(TINY, total_steps=16 * 8)  # one chunk, one checkpoint
     group(cfg, tmp_path, seeds=(0, 1, 2))  # as many seeds as SEEDS: the same trainer
     with pytest.raises(checkpoint.CheckpointError, match="already holds a run"):
         group(cfg, tmp_path, seeds=(2, 3, 4))

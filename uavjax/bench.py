@@ -84,13 +84,8 @@ def bench_env(num_envs: int, steps: int, scenario: int, repeats: int) -> dict:
     state = jax.jit(batched.reset)(jax.random.split(jax.random.PRNGKey(0), num_envs))
     key = jax.random.PRNGKey(1)
 
-    @jax.jit
-    def rollout(state, key):
-        def body(s, k):
-            a = jax.random.uniform(k, (num_envs, env.action_size), minval=-1, maxval=1)
-            s = batched.step(s, a)
-            return s, s.reward
-        return jax.lax.scan(body, state, jax.random.split(key, steps))[1]
+    steps_of = envs.random_rollout(batched, num_envs, steps, lambda s: s.reward)
+    rollout = jax.jit(lambda state, key: steps_of(state, key)[1])
 
     t_rollout = _timed(rollout, state, key, repeats=repeats) / steps
     data = state.pipeline_state

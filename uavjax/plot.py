@@ -172,8 +172,8 @@ def plot_obstacle_success(results: list, out: Path) -> Path:
         centre = (p + z * z / (2 * m)) / (1 + z * z / m)
         half = z * np.sqrt(p * (1 - p) / m + z * z / (4 * m * m)) / (1 + z * z / m)
         shift = 0.1 * (i - (len(results) - 1) / 2)  # side by side, not on top
-        ax.errorbar(np.asarray(ks) + shift, p, yerr=[p - (centre - half), (centre + half) - p], marker="o",
-                    capsize=3, label=f"{r.label} ({100 * r.metrics['success']:.0f} %)")
+        ax.errorbar(np.asarray(ks) + shift, p, yerr=[p - (centre - half), (centre + half) - p],
+                    marker="o", capsize=3, label=f"{r.label} ({100 * r.metrics['success']:.0f} %)")
     ax.set(xlabel="obstacles in the world", ylabel="success", ylim=(-0.02, 1.02))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)

@@ -116,7 +116,8 @@ def kill(kills: int, seed: int, work: Path) -> bool:
             delivered += 1
             where = "during a checkpoint write" if during_write else "at a random moment"
             print(f"kill {delivered}: SIGKILL {where}, {time.time() - started:.1f} s after "
-                  f"start {starts}; latest checkpoint {checkpoint.latest_step_or_none(killed)}", flush=True)
+                  f"start {starts}; latest checkpoint {checkpoint.latest_step_or_none(killed)}",
+                  flush=True)
             continue
         if proc.returncode != 0:
             failures.append(proc.stderr.read().strip().splitlines()[-1:])
@@ -183,15 +184,15 @@ def soak(transitions: int, num_envs: int, steps_per_call: int) -> bool:
 
     env = envs.wrap_for_training(envs.make(scenario=2, task="nav", wind=True))
 
+    def record(s):
+        finite = jnp.all(jnp.isfinite(s.pipeline_state.qpos), axis=-1)
+        return jnp.sum(s.metrics["nonfinite"]), jnp.sum(~finite), jnp.sum(s.done)
+
+    steps = envs.random_rollout(env, num_envs, steps_per_call, record)
+
     @jax.jit
     def rollout(state, key):
-        def body(s, k):
-            a = jax.random.uniform(k, (num_envs, 3), minval=-1, maxval=1)
-            s = env.step(s, a)
-            finite = jnp.all(jnp.isfinite(s.pipeline_state.qpos), axis=-1)
-            return s, (jnp.sum(s.metrics["nonfinite"]), jnp.sum(~finite), jnp.sum(s.done))
-        state, (nonfinite, bad_qpos, done) = jax.lax.scan(body, state,
-                                                          jax.random.split(key, steps_per_call))
+        state, (nonfinite, bad_qpos, done) = steps(state, key)
         return state, nonfinite.sum(), bad_qpos.sum(), done.sum()
 
     state = jax.jit(env.reset)(jax.random.split(jax.random.PRNGKey(0), num_envs))

@@ -3,7 +3,7 @@
 from uavjax.envs.config import SCENARIOS, TASKS, WAYPOINTS, EnvConfig, make_config
 from uavjax.envs.navigation import State, UAVNavEnv
 from uavjax.envs.observation import names as observation_names
-from uavjax.envs.wrappers import AutoResetWrapper, wrap_for_training
+from uavjax.envs.wrappers import AutoResetWrapper, random_rollout, wrap_for_training
 
 
 def make(scenario: int = 2, task: str = "nav", wind: bool = True, **overrides) -> UAVNavEnv:
@@ -34,5 +34,5 @@ def make_gymnasium(scenario: int = 2, task: str = "nav", wind: bool = True, **ov
 __all__ = [
     "SCENARIOS", "TASKS", "WAYPOINTS", "AutoResetWrapper", "EnvConfig", "State", "UAVNavEnv",
     "make", "make_config", "make_gymnasium", "make_gymnasium_vec", "observation_names",
-    "wrap_for_training",
+    "random_rollout", "wrap_for_training",
 ]

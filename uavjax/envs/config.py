@@ -184,7 +184,8 @@ class EnvConfig:
         return 500 * self.nav_targets if self.task == "nav" else 2000
 
 
-def make_config(scenario: int | str = 2, task: str = "nav", wind: bool = True, **overrides) -> EnvConfig:
+def make_config(scenario: int | str = 2, task: str = "nav", wind: bool = True,
+                **overrides) -> EnvConfig:
     """EnvConfig from keywords; an unknown keyword is a clear ValueError."""
     known = {f.name for f in dataclasses.fields(EnvConfig)}
     unknown = sorted(set(overrides) - known)

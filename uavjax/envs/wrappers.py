@@ -7,7 +7,7 @@ real: a new target, a new wind draw and (optionally) a new start, from each env'
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
@@ -78,3 +78,17 @@ def wrap_for_training(
     env = VmapWrapper(env)
     env = EpisodeWrapper(env, episode_length, action_repeat)
     return AutoResetWrapper(env)
+
+
+def random_rollout(env: Env, num_envs: int, steps: int,
+                   record: Callable[[State], Any]) -> Callable:
+    """`rollout(state, key) -> (state, records)`: `steps` steps of the batched `env` (as
+    `wrap_for_training` gives) under uniform random actions in [-1, 1], `record(state)`
+    stacked after every step. Jittable; the env benchmark and the soak fly it."""
+    def rollout(state: State, key: jax.Array):
+        def body(s, k):
+            s = env.step(s, jax.random.uniform(k, (num_envs, env.action_size), minval=-1,
+                                               maxval=1))
+            return s, record(s)
+        return jax.lax.scan(body, state, jax.random.split(key, steps))
+    return rollout
