@@ -101,8 +101,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             config = cli.build_config(TrainConfig, given).resolve()
             run_dir = args.run_dir or _default_run_dir(config, seeds)
-            if config.init_from and not Path(config.init_from).is_dir():
-                cli.fail(prog, f"--init-from: run directory not found: {config.init_from}")
+            if config.init_from:  # before the default run directory is made
+                training.learner_sources(config, seeds or [config.seed])
     except checkpoint.CheckpointError as err:
         cli.fail(prog, str(err))
     except (ValueError, TypeError) as err:  # the config's own one-line checks

@@ -48,7 +48,7 @@ def one_line_exit_2(main, args, capsys) -> str:
     (["--net", "mlp", "--seq-len", "8"], "--seq-len applies to the lstm"),
     (["--batch-size", "100"], "must be a multiple of seq_len"),
     (["--resume", "no/such/run"], "run directory not found"),
-    (["--init-from", "no/such/run"], "--init-from: run directory not found: no/such/run"),
+    (["--init-from", "no/such/run"], "cannot start from no/such/run: run directory not found"),
     (["--run-dir", "README.md/run"], "README.md is a file, not a folder"),
     (["--seeds", "0,x"], "expected seeds as 0,1,2"),
     (["--seeds", "1,1"], "expected distinct non-negative seeds"),

@@ -335,7 +335,7 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
                 raise checkpoint.CheckpointError(
                     f"{run_dir} already holds a run; continue it with --resume or choose "
                     "another --run-dir")
-    sources = _learner_sources(cfg, seeds) if cfg.init_from and not resume else None
+    sources = learner_sources(cfg, seeds) if cfg.init_from and not resume else None
     for run_dir in run_dirs:
         try:
             run_dir.mkdir(parents=True, exist_ok=True)
@@ -431,9 +431,10 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
     return last
 
 
-def _learner_sources(cfg: TrainConfig, seeds: list[int]) -> list[Path]:
+def learner_sources(cfg: TrainConfig, seeds: Sequence[int]) -> list[Path]:
     """The run each seed fine-tunes from (`cfg.init_from`: a run directory, or a group whose
-    seed<S>/ gives seed S its own), checked before anything is compiled."""
+    seed<S>/ gives seed S its own), each checked (`checkpoint.check_learner_source`: one
+    CheckpointError line) before anything is compiled."""
     source = Path(cfg.init_from)
     group = group_seeds(source)
     runs = [seed_dir(source, s) if s in group else source for s in seeds]
