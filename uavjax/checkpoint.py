@@ -169,13 +169,14 @@ def _restore(run_dir: Path, item: str, args: Any, problem: str,
              step: int | None = None) -> tuple[int, Any]:
     """(step, item) of checkpoint `step` (default the latest); any orbax error becomes one
     CheckpointError line: "checkpoint <step> in <run_dir> <problem> (<error>)"."""
+    held = all_steps(run_dir)
     if step is None:
-        step = latest_step(run_dir)
-        if step is None:
+        if not held:
             raise CheckpointError(f"no checkpoint in {run_dir}")
-    elif step not in all_steps(run_dir):
-        held = ", ".join(map(str, all_steps(run_dir))) or "none"
-        raise CheckpointError(f"no checkpoint {step} in {run_dir} (its checkpoints: {held})")
+        step = held[-1]
+    elif step not in held:
+        raise CheckpointError(f"no checkpoint {step} in {run_dir} (its checkpoints: "
+                              f"{', '.join(map(str, held)) or 'none'})")
     try:
         with _manager(run_dir, create=False) as mngr:
             return step, mngr.restore(step, args=ocp.args.Composite(**{item: args}))[item]

@@ -245,8 +245,8 @@ def shared_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None,
     """The Trainer that `train` and `train_group` use for `config` (resolved), kept per
     config less its seed, length, evaluation period, init_from and keep_checkpoints (the
     trainer takes the seed as an argument; the others belong to the Python loop, the
-    initial state and the checkpoints): runs
-    of one shape in one process (a resume, other seeds, the tests) compile once."""
+    initial state and the checkpoints): runs of one shape in one process (a resume, other
+    seeds, the tests) compile once."""
     return _trainer(dataclasses.replace(config, seed=0, total_steps=1, eval_every=1,
                                         init_from=None, keep_checkpoints=False), env, devices)
 
