@@ -3,6 +3,7 @@
     python eval.py --run-dir runs/3DDC-D-s2-nav [--scenario 2] [--task waypoint] [--trials 100]
     python eval.py --approach bug2 [--scenario 2] [--task nav]
     python eval.py --run-dir RUN --step N --seed 1    (checkpoint N on another trial set)
+    python eval.py --run-dir RUN --choose [--last 8] --seed 1   (a checkpoint on a validation set)
     python eval.py --run-dir RUN --video [--video-trials 3] [--video-format gif]
     python eval.py --paper [--runs runs] [--run-dir DIR ...] [--out runs/paper]
     python eval.py --held-out [--run-dir DIR ...] [--trials 100] [--out runs/held-out]
@@ -25,11 +26,20 @@ evaluation (uavjax.video: MuJoCo's offscreen renderer) to <stem>.mp4 (or .gif).
 training never draws them), one per trial; --held-out flies BUG2 and every --run-dir on the
 same held-out worlds and writes held-out.md (their table), results.json, trials/, the maps of
 the first trials and success against the obstacle count (default runs/held-out).
+
+--choose flies each kept checkpoint of a run trained with --keep-checkpoints (the last
+--last of them) on a validation set of trials (--seed, default 1: never the protocol's seed 0)
+in three settings, the scenario-2 waypoint mission, scenario-2 navigation and held-out random
+worlds, all in one process (each setting compiles once), writes choose.md (a table, one row
+per checkpoint), choose.json and trials/ (default RUN/choose-seed<S>), and names the
+checkpoint with the highest mission success (ties: the higher navigation success, then the
+higher held-out success, then the later step). Fly that one on seed 0 with --step N.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 from uavjax import cli
@@ -55,8 +65,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--approach", default=None,
                         help="bug2 (or 3DBUG2); with --run-dir, a check of the run's approach")
     parser.add_argument("--trials", type=cli.positive_int, default=100, help="default 100")
-    parser.add_argument("--seed", type=cli.integer, default=0,
-                        help="seed of the trial set: targets, wind (default 0)")
+    parser.add_argument("--seed", type=cli.integer, default=None,
+                        help="seed of the trial set: targets, wind (default 0; 1 with "
+                             "--choose)")
     parser.add_argument("--out", type=Path, default=None, help="output folder")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace results already in the output folder")
@@ -67,6 +78,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--video-format", choices=("mp4", "gif"), default=None,
                         help="default mp4 where imageio-ffmpeg is installed (the video "
                              "extra), else gif")
+    parser.add_argument("--choose", action="store_true",
+                        help="choose a checkpoint of --run-dir on a validation set (--seed)")
+    parser.add_argument("--last", type=cli.positive_int, default=None, metavar="K",
+                        help="--choose: among the run's last K checkpoints (default all)")
     parser.add_argument("--paper", action="store_true", help="the whole sweep of the paper")
     parser.add_argument("--held-out", action="store_true",
                         help="BUG2 and every --run-dir on the same held-out random worlds")
@@ -89,6 +104,24 @@ def main(argv: list[str] | None = None) -> int:
         env["held_out_worlds"] = True  # never a layout that training could have drawn
     elif {"num_pillars", "num_boxes"} & set(env):
         cli.fail(parser.prog, "--num-pillars and --num-boxes go with --scenario random")
+    if args.last is not None and not args.choose:
+        cli.fail(parser.prog, "--last goes with --choose")
+    if args.choose:
+        if args.paper or args.held_out or args.video or args.approach is not None:
+            cli.fail(parser.prog, "--choose flies one --run-dir's checkpoints: drop --paper, "
+                                  "--held-out, --video and --approach")
+        if {"scenario", "task", "num_pillars", "num_boxes"} & set(env):
+            cli.fail(parser.prog, "--choose flies its three settings (the scenario-2 mission "
+                                  "and navigation, held-out worlds): drop --scenario and --task")
+        if len(args.run_dir) != 1 or args.step is not None:
+            cli.fail(parser.prog, "--choose takes one --run-dir (and no --step: it flies "
+                                  "each checkpoint)")
+        if args.seed == 0:
+            cli.fail(parser.prog, "--choose on seed 0 would choose on the protocol's own "
+                                  "trials: give another --seed (default 1)")
+        args.seed = 1 if args.seed is None else args.seed
+        return choose(parser.prog, args, env)
+    args.seed = 0 if args.seed is None else args.seed
     if args.held_out:
         if args.paper or args.video or args.approach is not None or "scenario" in env:
             cli.fail(parser.prog, "--held-out flies BUG2 and the --run-dirs in random worlds: "
@@ -239,6 +272,51 @@ def held_out(prog: str, args, env_fields: dict) -> int:
         plot.plot_trajectories(panels, env.config, out / "worlds.png")
         plot.plot_obstacle_success(results, out / "obstacles.png")
     print(f"wrote {out / 'held-out.md'}, {out / 'results.json'}, trials/ and figures in {out}")
+    return 0
+
+
+def choose(prog: str, args, env_fields: dict) -> int:
+    """Each kept checkpoint of the run on the validation trials of three settings."""
+    from uavjax import checkpoint, protocol
+
+    run_dir = args.run_dir[0]
+    try:
+        steps = checkpoint.all_steps(run_dir)
+    except checkpoint.CheckpointError as err:
+        cli.fail(prog, str(err))
+    if not steps:
+        cli.fail(prog, f"no checkpoint in {run_dir}")
+    steps = steps[-args.last:] if args.last is not None else steps
+    out = args.out or run_dir / f"choose-seed{args.seed}"
+    cli.check_new_output(prog, out, "output folder", args.overwrite)
+    envs = {name: cli.make_env(prog, {"task": "nav"} | env_fields | fields)
+            for name, fields in protocol.CHOICE_SETTINGS.items()}
+    results: dict[int, dict[str, protocol.Result]] = {}
+    for step in steps:
+        policy = _load(prog, run_dir, step)
+        results[step] = {}
+        for name, env in envs.items():
+            r = _evaluate(prog, env, args, policy, run_dir)
+            results[step][name] = r
+            protocol.write_trials(r, out / "trials" / f"{name}-step{step}.csv", env.dt)
+            print(f"step {step} {name}: success {100 * r.metrics['success']:.0f} %, "
+                  f"{r.metrics['n_collision']} collisions ({r.wall_s} s)", flush=True)
+    chosen = protocol.choose_step({s: tuple(r[n].metrics["success"] for n in envs)
+                                   for s, r in results.items()})
+    (out / "choose.json").write_text(json.dumps(
+        {"run_dir": str(run_dir), "seed": args.seed, "trials": args.trials, "chosen": chosen,
+         "rule": protocol.CHOICE_RULE, "commit": protocol.commit(),
+         "steps": {str(s): {n: protocol.finite(r.metrics) for n, r in rs.items()}
+                   for s, rs in results.items()}}, indent=1, allow_nan=False))
+    table = protocol.choice_table(results, chosen)
+    (out / "choose.md").write_text(
+        f"Checkpoints of {run_dir} on the validation trials of seed {args.seed}, "
+        f"{args.trials} per setting; `python eval.py --choose` at commit {protocol.commit()}."
+        f"\n{protocol.CHOICE_RULE}\n\n" + table)
+    print(table)
+    print(f"chosen: step {chosen}; on the protocol's trials: python eval.py --run-dir "
+          f"{run_dir} --step {chosen} --scenario 2 --task waypoint")
+    print(f"wrote {out / 'choose.md'}, {out / 'choose.json'} and trials/ in {out}")
     return 0
 
 

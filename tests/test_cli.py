@@ -73,6 +73,13 @@ def test_train_bad_input_is_one_line_and_exit_2(args, message, capsys):
     (["--paper", "--runs", "/nonexistent"], "runs folder not found: /nonexistent"),
     (["--approach", "bug2", "--out", "README.md/x"], "README.md is a file, not a folder"),
     (["--paper", "--runs", "docs", "--out", "README.md/x"], "README.md is a file"),
+    (["--run-dir", ".", "--last", "3"], "--last goes with --choose"),
+    (["--run-dir", ".", "--choose", "--seed", "0"], "would choose on the protocol's own"),
+    (["--run-dir", ".", "--choose", "--step", "5"], "--choose takes one --run-dir"),
+    (["--choose"], "--choose takes one --run-dir"),
+    (["--run-dir", ".", "--choose", "--task", "nav"], "drop --scenario and --task"),
+    (["--run-dir", ".", "--choose", "--paper"], "drop --paper, --held-out"),
+    (["--run-dir", "docs", "--choose"], "no checkpoint in docs"),
 ])
 def test_eval_bad_input_is_one_line_and_exit_2(args, message, capsys):
     assert message in one_line_exit_2(eval_py.main, args, capsys)

@@ -193,6 +193,49 @@ def test_verdicts_use_the_interval():
     assert protocol._verdict(40, 60, 63) == "misses"
 
 
+def test_the_chosen_checkpoint_is_the_best_on_the_mission_then_the_tie_breaks():
+    assert protocol.choose_step({100: (0.9, 1.0, 1.0), 200: (0.95, 0.5, 0.5)}) == 200
+    assert protocol.choose_step({100: (0.9, 0.9, 1.0), 200: (0.9, 0.8, 1.0)}) == 100
+    assert protocol.choose_step({100: (0.9, 0.9, 0.7), 200: (0.9, 0.9, 0.6)}) == 100
+    assert protocol.choose_step({100: (0.9, 0.9, 0.7), 300: (0.9, 0.9, 0.7)}) == 300
+
+
+@pytest.mark.slow
+def test_choose_flies_every_kept_checkpoint_compiling_each_setting_once(tmp_path, capsys):
+    run = tmp_path / "run"
+    cfg = TrainConfig(algo="td3", mlp_hidden=32, env=EnvConfig(scenario="random"),
+                      keep_checkpoints=True).resolve()
+    agent = make_agent(cfg)
+    for step in (100, 200, 300):  # three different untrained actors
+        params, _ = agent.init(jax.random.PRNGKey(step))
+        checkpoint.save(run, step, {"unused": np.zeros(1)}, params.actor, cfg)
+    checkpoint.write_config_json(run, cfg)
+    before = len(protocol._ROLLOUTS)
+    args = ["--run-dir", str(run), "--choose", "--last", "2", "--trials", "4",
+            "--episode-length", "30"]
+    assert eval_py.main(args) == 0
+    assert len(protocol._ROLLOUTS) - before == 3  # one rollout per setting, not per step
+    out = run / "choose-seed1"
+    data = json.loads((out / "choose.json").read_text())
+    assert sorted(data["steps"]) == ["200", "300"] and data["seed"] == 1
+    successes = {int(s): tuple(m[n]["success"] for n in protocol.CHOICE_SETTINGS)
+                 for s, m in data["steps"].items()}
+    assert data["chosen"] == protocol.choose_step(successes)
+    assert f"| {data['chosen']} (chosen) |" in (out / "choose.md").read_text()
+    assert f"chosen: step {data['chosen']}" in capsys.readouterr().out
+    worlds = {int(r["world"]) for r in read_csv(out / "trials" / "held-out-step200.csv")}
+    assert min(worlds) >= 2 ** 30  # held-out worlds
+    nav = read_csv(out / "trials" / "nav-step300.csv")
+    baseline = tmp_path / "seed0"  # the validation trials are not the protocol's
+    eval_py.main(["--run-dir", str(run), "--step", "300", "--scenario", "2", "--trials", "4",
+                  "--episode-length", "30", "--no-figure", "--out", str(baseline)])
+    assert len(protocol._ROLLOUTS) - before == 3  # the same compiled navigation rollout
+    test = read_csv(baseline / "3DDC-D-s2-nav-seed0-step300.csv")
+    assert [r["target_x"] for r in nav] != [r["target_x"] for r in test]
+    with pytest.raises(SystemExit):  # results are never replaced silently
+        eval_py.main(args)
+
+
 @pytest.mark.parametrize("make, args, message", [
     (lambda d: fake_run(d, env={"num_beams": 10}), [],
      "takes observations of size 16, the evaluation env (scenario 1, nav) gives 26"),

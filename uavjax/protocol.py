@@ -96,8 +96,7 @@ class Result:
         """JSON-ready: everything but the per-trial stats, NaN as null, and the commit."""
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
                if f.name not in ("stats", "ctrl_dt", "num_targets")}
-        out["metrics"] = {k: None if isinstance(v, float) and not math.isfinite(v) else v
-                          for k, v in self.metrics.items()}
+        out["metrics"] = finite(self.metrics)
         return out | {"commit": commit()}
 
 
@@ -237,6 +236,33 @@ def _rollout(env, trials: int, policy: Policy | None):
     return _ROLLOUTS[key]
 
 
+# Choosing a checkpoint on a validation set (eval.py --choose) -------------------------
+# The settings a checkpoint is judged on, in the order of the rule.
+CHOICE_SETTINGS = {"mission": {"scenario": 2, "task": "waypoint"},
+                   "nav": {"scenario": 2, "task": "nav"},
+                   "held-out": {"scenario": "random", "held_out_worlds": True}}
+CHOICE_RULE = ("Rule: the highest success on the scenario-2 waypoint mission; ties broken by "
+               "scenario-2 navigation, then by held-out random worlds, then by the later step.")
+
+
+def choose_step(successes: dict[int, tuple[float, ...]]) -> int:
+    """The step of the highest successes (in CHOICE_SETTINGS' order), the later on a tie."""
+    return max(successes, key=lambda step: (*successes[step], step))
+
+
+def choice_table(results: dict[int, dict[str, Result]], chosen: int) -> str:
+    """Markdown: one row per checkpoint, success (collisions) per setting."""
+    names = list(next(iter(results.values())))
+    lines = ["| checkpoint step | " + " | ".join(f"{n}: success (collisions)" for n in names)
+             + " |", "|---:|" + "---:|" * len(names)]
+    for step, rs in results.items():
+        cells = [f"{100 * r.metrics['success']:.0f} % ({r.metrics['n_collision']})"
+                 for r in rs.values()]
+        mark = " (chosen)" if step == chosen else ""
+        lines.append(f"| {step}{mark} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 # Run discovery --------------------------------------------------------------------------
 def find_runs(root: Path) -> dict[tuple[str, int], list[Path]]:
     """(approach, scenario) -> run directories under `root` (searched to any depth, so the
@@ -301,13 +327,14 @@ def write_json(results: list[Result], path: Path, cells: list[Cell] | None = Non
     "runs": the per-run summaries}."""
     path.parent.mkdir(parents=True, exist_ok=True)
     runs = [r.summary() for r in results]
-    data = runs if cells is None else {"cells": [_finite(c.summary()) for c in cells],
+    data = runs if cells is None else {"cells": [finite(c.summary()) for c in cells],
                                        "runs": runs}
     path.write_text(json.dumps(data, indent=1, allow_nan=False))
     return path
 
 
-def _finite(d: dict) -> dict:
+def finite(d: dict) -> dict:
+    """JSON-ready: NaN and infinities as None."""
     return {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in d.items()}
 
 
