@@ -280,10 +280,7 @@ def choose(prog: str, args, env_fields: dict) -> int:
     from uavjax import checkpoint, protocol
 
     run_dir = args.run_dir[0]
-    try:
-        steps = checkpoint.all_steps(run_dir)
-    except checkpoint.CheckpointError as err:
-        cli.fail(prog, str(err))
+    steps = checkpoint.all_steps(run_dir)
     if not steps:
         cli.fail(prog, f"no checkpoint in {run_dir}")
     steps = steps[-args.last:] if args.last is not None else steps

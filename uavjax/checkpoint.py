@@ -58,11 +58,9 @@ def _manager(run_dir: Path, create: bool, keep_all: bool = False) -> ocp.Checkpo
 
 
 def latest_step(run_dir: str | Path) -> int | None:
-    path = Path(run_dir) / "checkpoints"
-    if not path.is_dir():
-        return None
-    with _manager(Path(run_dir), create=False) as mngr:
-        return mngr.latest_step()
+    """The step of the run's latest complete checkpoint (None: none)."""
+    steps = all_steps(run_dir)
+    return steps[-1] if steps else None
 
 
 def all_steps(run_dir: str | Path) -> list[int]:
