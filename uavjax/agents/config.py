@@ -94,7 +94,7 @@ class TrainConfig:
     keep_checkpoints: bool = _f(False, "keep every checkpoint, not only the last two (all but "
                                 "the latest without the replay buffer, about 4 MB each at "
                                 "the defaults): to choose one later on a validation set "
-                                "(eval.py --step N --seed 1)")
+                                "(eval.py --choose, then --step N)")
 
     def resolve(self) -> "TrainConfig":
         """Fill algo/net-dependent defaults and validate; one-line ValueError on bad values."""
