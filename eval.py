@@ -33,7 +33,9 @@ in three settings, the scenario-2 waypoint mission, scenario-2 navigation and he
 worlds, all in one process (each setting compiles once), writes choose.md (a table, one row
 per checkpoint), choose.json and trials/ (default RUN/choose-seed<S>), and names the
 checkpoint with the highest mission success (ties: the higher navigation success, then the
-higher held-out success, then the later step). Fly that one on seed 0 with --step N.
+higher held-out success, then the later step). Fly that one on seed 0 with --step N. Given
+a group's folder (train.py --seeds), it chooses for each seed<S>/ run in turn (outputs in
+each run's folder, or --out/seed<S>).
 """
 
 from __future__ import annotations
@@ -79,7 +81,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="default mp4 where imageio-ffmpeg is installed (the video "
                              "extra), else gif")
     parser.add_argument("--choose", action="store_true",
-                        help="choose a checkpoint of --run-dir on a validation set (--seed)")
+                        help="choose a checkpoint of --run-dir (of each seed's run, for a "
+                             "group) on a validation set (--seed)")
     parser.add_argument("--last", type=cli.positive_int, default=None, metavar="K",
                         help="--choose: among the run's last K checkpoints (default all)")
     parser.add_argument("--paper", action="store_true", help="the whole sweep of the paper")
@@ -276,18 +279,40 @@ def held_out(prog: str, args, env_fields: dict) -> int:
 
 
 def choose(prog: str, args, env_fields: dict) -> int:
-    """Each kept checkpoint of the run on the validation trials of three settings."""
+    """Each kept checkpoint of the run (of every seed's run, for a group's folder) on the
+    validation trials of three settings."""
     from uavjax import checkpoint, protocol
 
-    run_dir = args.run_dir[0]
-    steps = checkpoint.all_steps(run_dir)
-    if not steps:
-        cli.fail(prog, f"no checkpoint in {run_dir}")
-    steps = steps[-args.last:] if args.last is not None else steps
-    out = args.out or run_dir / f"choose-seed{args.seed}"
-    cli.check_new_output(prog, out, "output folder", args.overwrite)
+    group = args.run_dir[0]
+    seeds = checkpoint.group_seeds(group)
+    runs = [checkpoint.seed_dir(group, s) for s in seeds] or [group]
+    steps = {}
+    for run_dir in runs:
+        steps[run_dir] = checkpoint.all_steps(run_dir)
+        if not steps[run_dir]:
+            cli.fail(prog, str(checkpoint.no_checkpoint(run_dir)))
+        steps[run_dir] = steps[run_dir][-args.last:] if args.last is not None else steps[run_dir]
+    folder = f"choose-seed{args.seed}"
+    outs = {run_dir: (run_dir / folder if args.out is None else
+                      args.out / run_dir.name if seeds else args.out) for run_dir in runs}
+    for out in outs.values():
+        cli.check_new_output(prog, out, "output folder", args.overwrite)
     envs = {name: cli.make_env(prog, {"task": "nav"} | env_fields | fields)
             for name, fields in protocol.CHOICE_SETTINGS.items()}
+    chosen = {run_dir: _choose_run(prog, args, envs, run_dir, steps[run_dir], outs[run_dir],
+                                   f"seed {s} " if seeds else "")
+              for s, run_dir in zip(seeds or [None], runs)}
+    if seeds:
+        print("chosen: " + ", ".join(f"seed {s} step {chosen[r]}" for s, r in zip(seeds, runs)))
+    return 0
+
+
+def _choose_run(prog: str, args, envs: dict, run_dir: Path, steps: list[int], out: Path,
+                tag: str) -> int:
+    """--choose for one run: its chosen step, with choose.md, choose.json, trials/ in out
+    (`tag` starts its progress lines: the seed, in a group)."""
+    from uavjax import protocol
+
     results: dict[int, dict[str, protocol.Result]] = {}
     for step in steps:
         policy = _load(prog, run_dir, step)
@@ -296,7 +321,7 @@ def choose(prog: str, args, env_fields: dict) -> int:
             r = _evaluate(prog, env, args, policy, run_dir)
             results[step][name] = r
             protocol.write_trials(r, out / "trials" / f"{name}-step{step}.csv", env.dt)
-            print(f"step {step} {name}: success {100 * r.metrics['success']:.0f} %, "
+            print(f"{tag}step {step} {name}: success {100 * r.metrics['success']:.0f} %, "
                   f"{r.metrics['n_collision']} collisions ({r.wall_s} s)", flush=True)
     chosen = protocol.choose_step({s: tuple(r[n].metrics["success"] for n in envs)
                                    for s, r in results.items()})
@@ -314,7 +339,7 @@ def choose(prog: str, args, env_fields: dict) -> int:
     print(f"chosen: step {chosen}; on the protocol's trials: python eval.py --run-dir "
           f"{run_dir} --step {chosen} --scenario 2 --task waypoint")
     print(f"wrote {out / 'choose.md'}, {out / 'choose.json'} and trials/ in {out}")
-    return 0
+    return chosen
 
 
 def paper(prog: str, args, env_fields: dict) -> int:

@@ -202,27 +202,34 @@ def test_the_chosen_checkpoint_is_the_best_on_the_mission_then_the_tie_breaks():
 
 @pytest.mark.slow
 def test_choose_flies_every_kept_checkpoint_compiling_each_setting_once(tmp_path, capsys):
-    run = tmp_path / "run"
+    group = tmp_path / "group"  # a group of two seeds: --choose chooses for each
     cfg = TrainConfig(algo="td3", mlp_hidden=32, env=EnvConfig(scenario="random"),
                       keep_checkpoints=True).resolve()
     agent = make_agent(cfg)
-    for step in (100, 200, 300):  # three different untrained actors
-        params, _ = agent.init(jax.random.PRNGKey(step))
-        checkpoint.save(run, step, {"unused": np.zeros(1)}, params.actor, cfg)
-    checkpoint.write_config_json(run, cfg)
+    for seed in (0, 1):
+        for step in (100, 200, 300):  # different untrained actors
+            params, _ = agent.init(jax.random.PRNGKey(10 * seed + step))
+            checkpoint.save(checkpoint.seed_dir(group, seed), step, {"unused": np.zeros(1)},
+                            params.actor, cfg)
+        checkpoint.write_config_json(checkpoint.seed_dir(group, seed), cfg)
     before = len(protocol._ROLLOUTS)
-    args = ["--run-dir", str(run), "--choose", "--last", "2", "--trials", "4",
+    args = ["--run-dir", str(group), "--choose", "--last", "2", "--trials", "4",
             "--episode-length", "30"]
     assert eval_py.main(args) == 0
     assert len(protocol._ROLLOUTS) - before == 3  # one rollout per setting, not per step
-    out = run / "choose-seed1"
-    data = json.loads((out / "choose.json").read_text())
-    assert sorted(data["steps"]) == ["200", "300"] and data["seed"] == 1
-    successes = {int(s): tuple(m[n]["success"] for n in protocol.CHOICE_SETTINGS)
-                 for s, m in data["steps"].items()}
-    assert data["chosen"] == protocol.choose_step(successes)
-    assert f"| {data['chosen']} (chosen) |" in (out / "choose.md").read_text()
-    assert f"chosen: step {data['chosen']}" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    chosen = []
+    for seed in (0, 1):
+        out = checkpoint.seed_dir(group, seed) / "choose-seed1"
+        data = json.loads((out / "choose.json").read_text())
+        assert sorted(data["steps"]) == ["200", "300"] and data["seed"] == 1
+        successes = {int(s): tuple(m[n]["success"] for n in protocol.CHOICE_SETTINGS)
+                     for s, m in data["steps"].items()}
+        assert data["chosen"] == protocol.choose_step(successes)
+        assert f"| {data['chosen']} (chosen) |" in (out / "choose.md").read_text()
+        chosen.append(f"seed {seed} step {data['chosen']}")
+    assert "chosen: " + ", ".join(chosen) in printed
+    run, out = checkpoint.seed_dir(group, 0), checkpoint.seed_dir(group, 0) / "choose-seed1"
     worlds = {int(r["world"]) for r in read_csv(out / "trials" / "held-out-step200.csv")}
     assert min(worlds) >= 2 ** 30  # held-out worlds
     nav = read_csv(out / "trials" / "nav-step300.csv")
@@ -232,8 +239,23 @@ def test_choose_flies_every_kept_checkpoint_compiling_each_setting_once(tmp_path
     assert len(protocol._ROLLOUTS) - before == 3  # the same compiled navigation rollout
     test = read_csv(baseline / "3DDC-D-s2-nav-seed0-step300.csv")
     assert [r["target_x"] for r in nav] != [r["target_x"] for r in test]
+    assert eval_py.main(["--run-dir", str(run), "--choose", "--last", "1", "--trials", "4",
+                         "--episode-length", "30", "--out", str(tmp_path / "one")]) == 0
+    assert json.loads((tmp_path / "one" / "choose.json").read_text())["steps"].keys() == {"300"}
     with pytest.raises(SystemExit):  # results are never replaced silently
         eval_py.main(args)
+
+
+def test_a_group_folder_is_no_run_and_the_message_names_its_seeds(tmp_path, capsys):
+    for seed in (0, 2):
+        fake_run(checkpoint.seed_dir(tmp_path / "group", seed), seed=seed)
+    with pytest.raises(SystemExit) as exit_:
+        eval_py.main(["--run-dir", str(tmp_path / "group"), *TRIALS])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].endswith(
+        f"no checkpoint in {tmp_path / 'group'}: it holds a group of seeds 0, 2; give one "
+        f"seed's run, e.g. {tmp_path / 'group' / 'seed0'}"), err
 
 
 @pytest.mark.parametrize("make, args, message", [

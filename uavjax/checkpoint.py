@@ -9,6 +9,8 @@ Layout of a run directory:
                          actor params, all `load_policy` reads) and `config` (JSON)
     progress.csv, episodes.csv, tb/   logs (uavjax.runlog)
 
+A group of seeds (`train.py --seeds`) is a folder of such run directories, seed<S>/.
+
 orbax writes each step to a temporary folder and renames it when complete, so a run killed
 while saving keeps its previous checkpoint. Two steps are kept (every step with
 `keep_checkpoints`); only the latest keeps its replay buffer (the bulk of a checkpoint:
@@ -55,6 +57,28 @@ class CheckpointWriteError(RuntimeError):
 def _manager(run_dir: Path, create: bool, keep_all: bool = False) -> ocp.CheckpointManager:
     options = ocp.CheckpointManagerOptions(max_to_keep=None if keep_all else 2, create=create)
     return ocp.CheckpointManager((run_dir / "checkpoints").absolute(), options=options)
+
+
+def seed_dir(group_dir: str | Path, seed: int) -> Path:
+    """The run directory of seed `seed` in a group."""
+    return Path(group_dir) / f"seed{seed}"
+
+
+def group_seeds(group_dir: str | Path) -> list[int]:
+    """The seeds of the group in `group_dir` (its seed<S>/ run directories), sorted; [] when
+    it is not a group."""
+    root = Path(group_dir)
+    found = [int(p.name[4:]) for p in root.glob("seed*")
+             if p.name[4:].isdigit() and (p / "config.json").is_file()] if root.is_dir() else []
+    return sorted(found)
+
+
+def no_checkpoint(run_dir: str | Path) -> CheckpointError:
+    """"no checkpoint in RUN", pointing at the seeds' runs where RUN is a group's folder."""
+    seeds = group_seeds(run_dir)
+    hint = (f": it holds a group of seeds {', '.join(map(str, seeds))}; give one seed's run, "
+            f"e.g. {seed_dir(run_dir, seeds[0])}") if seeds else ""
+    return CheckpointError(f"no checkpoint in {run_dir}{hint}")
 
 
 def latest_step(run_dir: str | Path) -> int | None:
@@ -170,7 +194,7 @@ def _restore(run_dir: Path, item: str, args: Any, problem: str,
     held = all_steps(run_dir)
     if step is None:
         if not held:
-            raise CheckpointError(f"no checkpoint in {run_dir}")
+            raise no_checkpoint(run_dir)
         step = held[-1]
     elif step not in held:
         raise CheckpointError(f"no checkpoint {step} in {run_dir} (its checkpoints: "

@@ -38,6 +38,7 @@ from uavjax.agents.config import TrainConfig
 from uavjax.agents.learner import Agent, AgentOptState, AgentParams, make_agent
 from uavjax.agents.networks import Carry, reset_carry
 from uavjax.agents.replay import Transition, make_buffer
+from uavjax.checkpoint import group_seeds, seed_dir
 from uavjax.runlog import WINDOW, RunLog, last_progress_row, read_episodes
 
 # Learner metrics, averaged over a chunk's updates.
@@ -297,20 +298,6 @@ def train_group(config: TrainConfig, seeds: Sequence[int], group_dir: str | Path
     group_dir = Path(group_dir)
     return _run(config.resolve(), seeds, [seed_dir(group_dir, s) for s in seeds], resume,
                 progress, env, devices)
-
-
-def seed_dir(group_dir: str | Path, seed: int) -> Path:
-    """The run directory of seed `seed` in a group."""
-    return Path(group_dir) / f"seed{seed}"
-
-
-def group_seeds(group_dir: str | Path) -> list[int]:
-    """The seeds of the group in `group_dir` (its seed<S>/ run directories), sorted; [] when
-    it is not a group."""
-    root = Path(group_dir)
-    found = [int(p.name[4:]) for p in root.glob("seed*")
-             if p.name[4:].isdigit() and (p / "config.json").is_file()] if root.is_dir() else []
-    return sorted(found)
 
 
 def check_devices(devices: int | None, seeds: int, num_envs: int) -> None:
