@@ -258,6 +258,23 @@ def test_a_group_folder_is_no_run_and_the_message_names_its_seeds(tmp_path, caps
         f"seed's run, e.g. {tmp_path / 'group' / 'seed0'}"), err
 
 
+@pytest.mark.parametrize("mode", [[], ["--choose"], ["--held-out"]])
+def test_evaluations_fly_the_papers_collision_range_whatever_the_run_trained_with(
+        mode, tmp_path, monkeypatch):
+    run = fake_run(tmp_path / "run", env={"collision_range": 0.6, "scenario": "random"})
+    flown = []
+
+    def record(prog, env, args, policy=None, run_dir=None):
+        flown.append(env.config.collision_range)
+        raise SystemExit(0)  # the env is what is checked, not the rollout
+
+    monkeypatch.setattr(eval_py, "_evaluate", record)
+    with pytest.raises(SystemExit):
+        eval_py.main(["--run-dir", str(run), "--out", str(tmp_path / "out"), *mode]
+                     + ([] if mode else ["--scenario", "2"]))
+    assert flown == [EnvConfig().collision_range] == [0.5]
+
+
 @pytest.mark.parametrize("make, args, message", [
     (lambda d: fake_run(d, env={"num_beams": 10}), [],
      "takes observations of size 16, the evaluation env (scenario 1, nav) gives 26"),
