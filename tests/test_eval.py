@@ -14,6 +14,7 @@ import pytest
 import eval as eval_py
 from stub_env import CONFIG as STUB
 from stub_env import StubEnv
+import uavjax.envs as envs
 from uavjax import checkpoint, plot, protocol
 from uavjax.policy import load_policy
 from uavjax.agents.config import TrainConfig
@@ -313,3 +314,20 @@ def test_held_out_worlds_side_by_side_with_bug2(tmp_path):
     assert (out / "worlds.png").stat().st_size > 0 and (out / "obstacles.png").stat().st_size
     with pytest.raises(SystemExit):  # results are never replaced silently
         eval_py.main(["--held-out", "--trials", "6", "--out", str(out)])
+
+
+@pytest.mark.slow
+def test_mission_clearance_reports_every_collision_of_the_evaluation(tmp_path, capsys):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("mission_clearance",
+                                                  "examples/mission_clearance.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    run = fake_run(tmp_path / "run", env={"scenario": 2, "task": "waypoint"})
+    assert example.main(["--run-dir", str(run), "--trials", "3"]) == 0
+    printed = capsys.readouterr().out
+    env = envs.make(scenario=2, task="waypoint")
+    r = protocol.evaluate(env, 3, 0, load_policy(run), run)  # the same trials (cached rollout)
+    assert f"(step 1600): success {100 * r.metrics['success']:.0f} %" in printed
+    assert printed.count("collision on leg") == r.metrics["n_collision"] > 0
