@@ -29,11 +29,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     from uavjax import checkpoint, envs, protocol
-    from uavjax.envs.config import RISER_CENTRES, RISER_RADIUS, WAYPOINTS
+    from uavjax.envs import worlds
+    from uavjax.envs.config import WAYPOINTS
     from uavjax.policy import load_policy
 
     env = envs.make(scenario=2, task="waypoint")
-    risers = np.asarray(RISER_CENTRES)
     waypoints = np.asarray(WAYPOINTS[2])
     for run_dir in args.run_dir:
         try:
@@ -43,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
             cli.fail(parser.prog, str(err))
         s = r.stats
         path = np.asarray(s.path)  # (steps + 1, trials, 3), NaN after the end
-        gap = np.linalg.norm(path[:, :, None, :2] - risers, axis=-1).min(-1) - RISER_RADIUS
+        gap = np.asarray(worlds.clearance(worlds.risers(), path[..., :2]))  # (steps + 1, trials)
         nearest = np.nanmin(gap, axis=0)
         ok = np.asarray(s.success) > 0
         print(f"{run_dir} (step {policy.step}): success {100 * ok.mean():.0f} %")
