@@ -284,26 +284,26 @@ def choose(prog: str, args, env_fields: dict) -> int:
     from uavjax import checkpoint, protocol
 
     group = args.run_dir[0]
-    seeds = checkpoint.group_seeds(group)
-    runs = [checkpoint.seed_dir(group, s) for s in seeds] or [group]
+    seeds = checkpoint.group_seeds(group)  # a group's folder: a choice per seed<S>/ run
+    runs = {s: checkpoint.seed_dir(group, s) for s in seeds} or {None: group}
     steps = {}
-    for run_dir in runs:
-        steps[run_dir] = checkpoint.all_steps(run_dir)
-        if not steps[run_dir]:
+    for run_dir in runs.values():
+        held = checkpoint.all_steps(run_dir)
+        if not held:
             cli.fail(prog, str(checkpoint.no_checkpoint(run_dir)))
-        steps[run_dir] = steps[run_dir][-args.last:] if args.last is not None else steps[run_dir]
+        steps[run_dir] = held[-args.last:] if args.last is not None else held
     folder = f"choose-seed{args.seed}"
     outs = {run_dir: (run_dir / folder if args.out is None else
-                      args.out / run_dir.name if seeds else args.out) for run_dir in runs}
+                      args.out / run_dir.name if seeds else args.out) for run_dir in runs.values()}
     for out in outs.values():
         cli.check_new_output(prog, out, "output folder", args.overwrite)
     envs = {name: cli.make_env(prog, {"task": "nav"} | env_fields | fields)
             for name, fields in protocol.CHOICE_SETTINGS.items()}
-    chosen = {run_dir: _choose_run(prog, args, envs, run_dir, steps[run_dir], outs[run_dir],
-                                   f"seed {s} " if seeds else "")
-              for s, run_dir in zip(seeds or [None], runs)}
+    chosen = {s: _choose_run(prog, args, envs, run_dir, steps[run_dir], outs[run_dir],
+                             "" if s is None else f"seed {s} ")
+              for s, run_dir in runs.items()}
     if seeds:
-        print("chosen: " + ", ".join(f"seed {s} step {chosen[r]}" for s, r in zip(seeds, runs)))
+        print("chosen: " + ", ".join(f"seed {s} step {step}" for s, step in chosen.items()))
     return 0
 
 
