@@ -4,6 +4,8 @@
     python eval.py --approach bug2 [--scenario 2] [--task nav]
     python eval.py --run-dir RUN --step N --seed 1    (checkpoint N on another trial set)
     python eval.py --run-dir RUN --choose [--last 8] --seed 1   (a checkpoint on a validation set)
+    python eval.py --run-dir RUN --step chosen --scenario 2 --task waypoint   (... then fly it)
+    python eval.py --run-dir GROUP [--step chosen]   (every seed<S>/ run, and over the seeds)
     python eval.py --run-dir RUN --video [--video-trials 3] [--video-format gif]
     python eval.py --paper [--runs runs] [--run-dir DIR ...] [--out runs/paper]
     python eval.py --held-out [--run-dir DIR ...] [--trials 100] [--out runs/held-out]
@@ -11,7 +13,10 @@
 All trials of an approach are one jitted batched rollout, and every approach sees the same
 seeded targets and wind (--seed picks the set). One evaluation prints its table and writes
 <stem>.json (summary), <stem>.csv (one row per trial) and <stem>.png (the trajectories) to
---out (default: the run's eval/ folder, or runs/3DBUG2/ for BUG2). --paper runs the whole
+--out (default: the run's eval/ folder, or runs/3DBUG2/ for BUG2). Given a group's folder
+(train.py --seeds) it evaluates each seed<S>/ run (outputs in its eval/, or --out/seed<S>)
+and writes the figures over the seeds, mean and 95 % interval (a bootstrap over seeds and
+trials), to the group's eval/<stem>.json (or --out) beside each seed's. --paper runs the whole
 sweep, 2 scenarios x 2 tasks x 5 approaches (an agent per scenario, flown on both tasks, as
 in the paper), with the runs of each (approach, scenario) given by --run-dir or found under
 --runs (to any depth: the seed<S>/ runs of `train.py --seeds` or `--paper`; per training
@@ -24,8 +29,9 @@ evaluation (uavjax.video: MuJoCo's offscreen renderer) to <stem>.mp4 (or .gif).
 
 --scenario random flies random worlds drawn from the held-out world ids (uavjax.envs.worlds:
 training never draws them), one per trial; --held-out flies BUG2 and every --run-dir on the
-same held-out worlds and writes held-out.md (their table), results.json, trials/, the maps of
-the first trials and success against the obstacle count (default runs/held-out).
+same held-out worlds and writes held-out.md (their table; a group's folder gives a row per
+seed and a line over the seeds), results.json, trials/, the maps of the first trials and
+success against the obstacle count (default runs/held-out).
 
 --choose flies each kept checkpoint of a run trained with --keep-checkpoints (the last
 --last of them) on a validation set of trials (--seed, default 1: never the protocol's seed 0)
@@ -33,9 +39,10 @@ in three settings, the scenario-2 waypoint mission, scenario-2 navigation and he
 worlds, all in one process (each setting compiles once), writes choose.md (a table, one row
 per checkpoint), choose.json and trials/ (default RUN/choose-seed<S>), and names the
 checkpoint with the highest mission success (ties: the higher navigation success, then the
-higher held-out success, then the later step). Fly that one on seed 0 with --step N. Given
-a group's folder (train.py --seeds), it chooses for each seed<S>/ run in turn (outputs in
-each run's folder, or --out/seed<S>).
+higher held-out success, then the later step). Fly that one on seed 0 with --step N, or
+--step chosen (read from the run's choose-seed<S>/choose.json; of each seed's run, for a
+group). Given a group's folder (train.py --seeds), it chooses for each seed<S>/ run in turn
+(outputs in each run's folder, or --out/seed<S>).
 """
 
 from __future__ import annotations
@@ -49,6 +56,7 @@ from uavjax import cli
 BUG2_NAMES = ("bug2", "3DBUG2")
 PAPER_OUT = Path("runs") / "paper"
 HELD_OUT = Path("runs") / "held-out"
+CHOSEN = "chosen"  # --step chosen: the checkpoint that the run's --choose chose
 # The environment options of an evaluation; every other EnvConfig field is the paper's (and
 # in random worlds the default layout family, from the held-out world ids).
 ENV_OPTIONS = ("scenario", "task", "wind", "episode_length", "num_pillars", "num_boxes")
@@ -61,9 +69,10 @@ def main(argv: list[str] | None = None) -> int:
                         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--run-dir", action="append", default=[], type=Path,
                         help="a training run (with --paper: may repeat)")
-    parser.add_argument("--step", type=cli.positive_int, default=None, metavar="N",
+    parser.add_argument("--step", type=_step_arg, default=None, metavar="N",
                         help="the run's checkpoint N (default its latest; a run trained with "
-                             "--keep-checkpoints holds every one)")
+                             "--keep-checkpoints holds every one), or 'chosen': the one its "
+                             "--choose chose (of each seed's run, for a group)")
     parser.add_argument("--approach", default=None,
                         help="bug2 (or 3DBUG2); with --run-dir, a check of the run's approach")
     parser.add_argument("--trials", type=cli.positive_int, default=100, help="default 100")
@@ -129,8 +138,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.paper or args.video or args.approach is not None or "scenario" in env:
             cli.fail(parser.prog, "--held-out flies BUG2 and the --run-dirs in random worlds: "
                                   "drop --paper, --video, --approach and --scenario")
-        if args.step is not None and len(args.run_dir) != 1:
-            cli.fail(parser.prog, "--step picks a checkpoint of one --run-dir")
+        if isinstance(args.step, int) and len(args.run_dir) != 1:
+            cli.fail(parser.prog, "--step N picks a checkpoint of one --run-dir (--step "
+                                  "chosen: each run's chosen one)")
         return held_out(parser.prog, args, env | {"scenario": "random",
                                                   "held_out_worlds": True})
     if args.paper:
@@ -154,6 +164,45 @@ def main(argv: list[str] | None = None) -> int:
     return single(parser.prog, args, env, None if bug2 else args.run_dir[0])
 
 
+def _step_arg(text: str) -> int | str:
+    if text == CHOSEN:
+        return text
+    try:
+        return cli.positive_int(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected a checkpoint step or {CHOSEN!r}, got "
+                                         f"{text!r}") from None
+
+
+def _runs(run_dir: Path) -> dict[int | None, Path]:
+    """{training seed: run} of a group's folder (train.py --seeds), else {None: run_dir}."""
+    from uavjax import checkpoint
+
+    seeds = checkpoint.group_seeds(run_dir)
+    return {s: checkpoint.seed_dir(run_dir, s) for s in seeds} or {None: run_dir}
+
+
+def _step(prog: str, run_dir: Path, step: int | str | None) -> int | None:
+    """--step for one run: N, None (its latest) or, for 'chosen', the step that its
+    --choose wrote to RUN/choose-seed<S>/choose.json."""
+    if step != CHOSEN:
+        return step
+    found = sorted(run_dir.glob("choose-seed*/choose.json"))
+    if not found:
+        cli.fail(prog, f"no checkpoint chosen in {run_dir}: run eval.py --run-dir {run_dir} "
+                       "--choose first (without --out), or give --step N")
+    if len(found) > 1:
+        cli.fail(prog, f"{run_dir} holds choices on {len(found)} validation sets ("
+                       f"{', '.join(p.parent.name for p in found)}): give --step N")
+    try:
+        chosen = json.loads(found[0].read_text())["chosen"]
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        cli.fail(prog, f"{found[0]} is unreadable ({type(err).__name__}: {err})")
+    if not isinstance(chosen, int) or isinstance(chosen, bool) or chosen < 1:
+        cli.fail(prog, f"{found[0]} is unreadable (chosen: {chosen!r}, not a step)")
+    return chosen
+
+
 def _load(prog: str, run_dir: Path, step: int | None = None):
     from uavjax import checkpoint
     from uavjax.policy import load_policy
@@ -174,7 +223,9 @@ def _evaluate(prog: str, env, args, policy=None, run_dir=None):
 
 
 def single(prog: str, args, env_fields: dict, run_dir: Path | None) -> int:
-    from uavjax import plot, protocol
+    """One evaluation of BUG2 or a run; of each seed's run for a group's folder, and then
+    their figures over the seeds."""
+    from uavjax import protocol
     from uavjax.agents.config import APPROACHES, approach_of
 
     if args.approach is not None and args.approach not in BUG2_NAMES + tuple(APPROACHES):
@@ -182,7 +233,14 @@ def single(prog: str, args, env_fields: dict, run_dir: Path | None) -> int:
                        f"{', '.join(APPROACHES)}")
     if args.step is not None and run_dir is None:
         cli.fail(prog, "--step picks a checkpoint of --run-dir RUN")
-    policy = None if run_dir is None else _load(prog, run_dir, args.step)
+    runs = {None: None} if run_dir is None else _runs(run_dir)
+    group = None not in runs  # a group's folder (train.py --seeds): every seed's run
+    if group and args.video:
+        cli.fail(prog, f"--video films one run: give one seed's run, e.g. "
+                       f"{next(iter(runs.values()))}")
+    policies = {s: None if d is None else _load(prog, d, _step(prog, d, args.step))
+                for s, d in runs.items()}
+    policy = next(iter(policies.values()))
     if policy is not None and args.approach is not None:
         if approach_of(policy.config) != args.approach:
             cli.fail(prog, f"{run_dir} is a {approach_of(policy.config)} run, not "
@@ -190,44 +248,75 @@ def single(prog: str, args, env_fields: dict, run_dir: Path | None) -> int:
     scenario = env_fields.get("scenario") or (policy.config.env.scenario if policy else 2)
     fields = {"task": "nav"} | env_fields | {"scenario": scenario}
     approach = approach_of(policy.config) if policy else protocol.BUG2
-    out = args.out or (run_dir / "eval" if run_dir is not None else Path("runs") / protocol.BUG2)
-    stem = (f"{approach}-s{scenario}-{fields['task']}-seed{args.seed}"
-            + ("" if args.step is None else f"-step{args.step}"))
-    names = [f"{stem}.{ext}" for ext in ("json", "csv") + (() if args.no_figure else ("png",))]
-    if scenario == "random" and not args.no_figure:
-        names.append(f"{stem}-obstacles.png")
-    if args.video:
-        from uavjax import video
-
-        if args.video_trials > args.trials:
-            cli.fail(prog, f"--video-trials ({args.video_trials}) exceeds --trials "
-                           f"({args.trials})")
-        fmt = args.video_format or ("mp4" if video.mp4_available() else "gif")
-        if fmt == "mp4" and not video.mp4_available():
-            cli.fail(prog, 'mp4 videos need imageio-ffmpeg: pip install -e ".[video]" (or '
-                           "--video-format gif)")
-        names.append(f"{stem}.{fmt}")
-    cli.check_new_output(prog, out, "output folder", args.overwrite, names)
+    base = f"{approach}-s{scenario}-{fields['task']}-seed{args.seed}"
+    fmt = _video_format(prog, args) if args.video else None
+    plan = []  # (run, policy, output folder, stem, extension of the video)
+    for seed, d in runs.items():
+        out = ((args.out / f"seed{seed}" if group else args.out) if args.out is not None
+               else d / "eval" if d is not None else Path("runs") / protocol.BUG2)
+        step = policies[seed].step if args.step is not None else None
+        stem = base + ("" if step is None else f"-step{step}")
+        names = [f"{stem}.{ext}" for ext in ("json", "csv") + (() if args.no_figure else
+                                                                ("png",))]
+        if scenario == "random" and not args.no_figure:
+            names.append(f"{stem}-obstacles.png")
+        cli.check_new_output(prog, out, "output folder", args.overwrite,
+                             names + ([f"{stem}.{fmt}"] if fmt else []))
+        plan.append((d, policies[seed], out, stem, fmt))
+    if group:  # the figures over the seeds, in the group's own folder
+        group_out = args.out or run_dir / "eval"
+        group_stem = base + {None: "", CHOSEN: "-chosen"}.get(args.step, f"-step{args.step}")
+        cli.check_new_output(prog, group_out, "output folder", args.overwrite,
+                             [f"{group_stem}.json"])
     env = cli.make_env(prog, fields)
     if args.video:  # no GL context: one line now, not after the evaluation
+        from uavjax import video
+
         try:
             video.check_renderer(env)
         except video.RenderError as err:
             cli.fail(prog, str(err))
+    results = [_evaluate_one(prog, args, env, *entry) for entry in plan]
+    if group:
+        cell = protocol.Cell(results)
+        print(protocol.over_seeds(cell))
+        print(f"wrote {protocol.write_json(results, group_out / f'{group_stem}.json', [cell])}")
+    return 0
+
+
+def _video_format(prog: str, args) -> str:
+    from uavjax import video
+
+    if args.video_trials > args.trials:
+        cli.fail(prog, f"--video-trials ({args.video_trials}) exceeds --trials "
+                       f"({args.trials})")
+    fmt = args.video_format or ("mp4" if video.mp4_available() else "gif")
+    if fmt == "mp4" and not video.mp4_available():
+        cli.fail(prog, 'mp4 videos need imageio-ffmpeg: pip install -e ".[video]" (or '
+                       "--video-format gif)")
+    return fmt
+
+
+def _evaluate_one(prog: str, args, env, run_dir: Path | None, policy, out: Path, stem: str,
+                  video_format: str | None):
+    """One evaluation, printed and written to `out` as <stem>.json, .csv, figures (and
+    video)."""
+    from uavjax import plot, protocol
+
     result = _evaluate(prog, env, args, policy, run_dir)
     print(protocol.format_result(result))
     written = [protocol.write_json([result], out / f"{stem}.json"),
                protocol.write_trials(result, out / f"{stem}.csv", env.dt)]
     if not args.no_figure:
         written.append(plot.plot_trajectories(
-            [(f"{result.approach}, scenario {scenario}, {result.task}", result.stats)],
+            [(f"{result.approach}, scenario {result.scenario}, {result.task}", result.stats)],
             env.config, out / f"{stem}.png"))
-        if scenario == "random":
+        if result.scenario == "random":
             written.append(plot.plot_obstacle_success([result], out / f"{stem}-obstacles.png"))
-    if args.video:
-        written.append(_film(prog, env, args, policy, out / names[-1]))
-    print("wrote " + ", ".join(str(p) for p in written))
-    return 0
+    if video_format:
+        written.append(_film(prog, env, args, policy, out / f"{stem}.{video_format}"))
+    print("wrote " + ", ".join(str(p) for p in written), flush=True)
+    return result
 
 
 def _film(prog: str, env, args, policy, path: Path) -> Path:
@@ -252,8 +341,10 @@ def held_out(prog: str, args, env_fields: dict) -> int:
     out = args.out or HELD_OUT
     cli.check_new_output(prog, out, "output folder", args.overwrite)
     env = cli.make_env(prog, {"task": "nav"} | env_fields)
-    entries = [(None, None)] + [(_load(prog, d, args.step), d) for d in args.run_dir]
-    results = []
+    groups = {d: _runs(d) for d in args.run_dir}
+    entries = [(None, None)] + [(_load(prog, r, _step(prog, r, args.step)), r)
+                                for runs in groups.values() for r in runs.values()]
+    results, stems = [], set()
     for policy, run_dir in entries:
         r = _evaluate(prog, env, args, policy, run_dir)
         m = r.metrics
@@ -261,10 +352,18 @@ def held_out(prog: str, args, env_fields: dict) -> int:
         print(f"{name}: success {100 * m['success']:.0f} %, {m['n_collision']} collisions, "
               f"{m['n_timeout']} time-outs ({r.wall_s} s)", flush=True)
         stem = r.approach + ("" if r.train_seed is None else f"-seed{r.train_seed}")
+        if stem in stems:  # two runs of one approach and seed: the folder tells them apart
+            stem += f"-{run_dir.name}" + ("" if f"{stem}-{run_dir.name}" not in stems
+                                           else f"-{len(stems)}")
+        stems.add(stem)
         protocol.write_trials(r, out / "trials" / f"{stem}.csv", env.dt)
         results.append(r)
-    protocol.write_json(results, out / "results.json")
+    flown = {r.run_dir: r for r in results}
+    cells = {d: protocol.Cell([flown[str(r)] for r in runs.values()])  # the groups' folders
+             for d, runs in groups.items() if None not in runs}
+    protocol.write_json(results, out / "results.json", list(cells.values()) or None)
     table = protocol.held_out_table(results)
+    table += "".join(f"\n{protocol.over_seeds(c)} (`{d}`)\n" for d, c in cells.items())
     (out / "held-out.md").write_text(
         f"Held-out random worlds: evaluation seed {args.seed}, {args.trials} trials (one world "
         f"each), wind {'on' if env.config.wind else 'off'}; `python eval.py --held-out` at "
@@ -283,9 +382,8 @@ def choose(prog: str, args, env_fields: dict) -> int:
     validation trials of three settings."""
     from uavjax import checkpoint, protocol
 
-    group = args.run_dir[0]
-    seeds = checkpoint.group_seeds(group)  # a group's folder: a choice per seed<S>/ run
-    runs = {s: checkpoint.seed_dir(group, s) for s in seeds} or {None: group}
+    runs = _runs(args.run_dir[0])  # a group's folder: a choice per seed<S>/ run
+    seeds = None not in runs
     steps = {}
     for run_dir in runs.values():
         held = checkpoint.all_steps(run_dir)

@@ -80,6 +80,11 @@ def test_train_bad_input_is_one_line_and_exit_2(args, message, capsys):
     (["--run-dir", ".", "--choose", "--task", "nav"], "drop --scenario and --task"),
     (["--run-dir", ".", "--choose", "--paper"], "drop --paper, --held-out"),
     (["--run-dir", "docs", "--choose"], "no checkpoint in docs"),
+    (["--run-dir", ".", "--step", "best"], "expected a checkpoint step or 'chosen', got 'best'"),
+    (["--run-dir", ".", "--step", "0"], "expected a checkpoint step or 'chosen', got '0'"),
+    (["--held-out", "--run-dir", ".", "--run-dir", "docs", "--step", "5"],
+     "--step N picks a checkpoint of one --run-dir"),
+    (["--run-dir", "docs", "--step", "chosen"], "no checkpoint chosen in docs"),
 ])
 def test_eval_bad_input_is_one_line_and_exit_2(args, message, capsys):
     assert message in one_line_exit_2(eval_py.main, args, capsys)

@@ -24,13 +24,13 @@ from uavjax.envs.config import EnvConfig
 TRIALS = ["--scenario", "1", "--trials", "8"]
 
 
-def fake_run(run_dir, step=1600, env=None, **overrides):
+def fake_run(run_dir, step=1600, env=None, key=0, **overrides):
     """A run directory with an untrained actor's checkpoint (the plumbing, not the skill)."""
     if not isinstance(env, EnvConfig):
         env = EnvConfig(**{"scenario": 1, **(env or {})})
     cfg = TrainConfig(**{"algo": "td3", "mlp_hidden": 32, "env": env, **overrides}).resolve()
     agent = make_agent(cfg)
-    params, _ = agent.init(jax.random.PRNGKey(0))
+    params, _ = agent.init(jax.random.PRNGKey(key))
     checkpoint.save(run_dir, step, {"unused": np.zeros(1)}, params.actor, cfg)
     checkpoint.write_config_json(run_dir, cfg)
     return run_dir
@@ -247,16 +247,95 @@ def test_choose_flies_every_kept_checkpoint_compiling_each_setting_once(tmp_path
         eval_py.main(args)
 
 
-def test_a_group_folder_is_no_run_and_the_message_names_its_seeds(tmp_path, capsys):
+def test_a_group_folder_is_no_run_and_the_message_names_its_seeds(tmp_path):
     for seed in (0, 2):
         fake_run(checkpoint.seed_dir(tmp_path / "group", seed), seed=seed)
+    with pytest.raises(checkpoint.CheckpointError) as err:
+        load_policy(tmp_path / "group")
+    assert str(err.value) == (
+        f"no checkpoint in {tmp_path / 'group'}: it holds a group of seeds 0, 2; give one "
+        f"seed's run, e.g. {tmp_path / 'group' / 'seed0'}")
+
+
+def choice(run_dir, chosen, seed=1):
+    """What `eval.py --choose` leaves in a run (only the part that --step chosen reads)."""
+    (run_dir / f"choose-seed{seed}").mkdir(parents=True)
+    (run_dir / f"choose-seed{seed}" / "choose.json").write_text(json.dumps({"chosen": chosen}))
+
+
+@pytest.mark.parametrize("mode", [[], ["--held-out"]])
+def test_step_chosen_flies_the_checkpoint_that_choose_chose_for_each_seed(
+        mode, tmp_path, monkeypatch):
+    group = tmp_path / "runs" / "group"  # outputs beside it, in tmp_path
+    for seed, chosen in ((0, 200), (2, 100)):
+        for step in (100, 200, 300):
+            fake_run(checkpoint.seed_dir(group, seed), step=step, seed=seed)
+        choice(checkpoint.seed_dir(group, seed), chosen)
+    loaded, load = [], eval_py._load
+
+    def record(prog, run_dir, step=None):
+        loaded.append((run_dir.name, step))
+        return load(prog, run_dir, step)
+
+    def stop(*args, **kwargs):
+        raise SystemExit(0)  # every checkpoint is loaded before the first rollout
+
+    monkeypatch.setattr(eval_py, "_load", record)
+    monkeypatch.setattr(eval_py, "_evaluate", stop)
+    for run_dir, want in ((group, [("seed0", 200), ("seed2", 100)]),
+                          (group / "seed2", [("seed2", 100)])):
+        loaded.clear()
+        with pytest.raises(SystemExit):
+            eval_py.main(["--run-dir", str(run_dir), "--step", "chosen", *mode,
+                          *([] if mode else TRIALS), "--out", str(tmp_path / run_dir.name)])
+        assert loaded == want
+
+
+@pytest.mark.parametrize("contents, message", [
+    (None, "no checkpoint chosen in {run}: run eval.py --run-dir {run} --choose first"),
+    ("two", "{run} holds choices on 2 validation sets (choose-seed1, choose-seed2)"),
+    ("{", "choose.json is unreadable (JSONDecodeError"),
+    ('{"chosen": "300"}', "choose.json is unreadable (chosen: '300', not a step)"),
+    ('{"chosen": 400}', "no checkpoint 400 in {run} (its checkpoints: 1600)"),
+])
+def test_step_chosen_without_a_usable_choice_is_one_line_and_exit_2(
+        contents, message, tmp_path, capsys):
+    run = fake_run(tmp_path / "run")
+    if contents == "two":
+        choice(run, 1600, seed=1)
+        choice(run, 1600, seed=2)
+    elif contents is not None:
+        (run / "choose-seed1").mkdir()
+        (run / "choose-seed1" / "choose.json").write_text(contents)
     with pytest.raises(SystemExit) as exit_:
-        eval_py.main(["--run-dir", str(tmp_path / "group"), *TRIALS])
+        eval_py.main(["--run-dir", str(run), "--step", "chosen", *TRIALS])
     assert exit_.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].endswith(
-        f"no checkpoint in {tmp_path / 'group'}: it holds a group of seeds 0, 2; give one "
-        f"seed's run, e.g. {tmp_path / 'group' / 'seed0'}"), err
+    assert len(err) == 1 and message.format(run=run) in err[0], err
+
+
+@pytest.mark.slow
+def test_a_group_folder_flies_every_seed_and_gives_the_figures_over_seeds(tmp_path, capsys):
+    group = tmp_path / "group"
+    for seed in (0, 1):  # two different untrained actors
+        fake_run(checkpoint.seed_dir(group, seed), seed=seed, key=seed)
+    assert eval_py.main(["--run-dir", str(group), *TRIALS, "--no-figure"]) == 0
+    printed = capsys.readouterr().out
+    stem = "3DDC-D-s1-nav-seed0"
+    times = [np.array([float(r["time_s"]) for r in read_csv(
+        checkpoint.seed_dir(group, seed) / "eval" / f"{stem}.csv")]) for seed in (0, 1)]
+    assert not np.array_equal(*times)  # two agents, two sets of flights
+    data = json.loads((group / "eval" / f"{stem}.json").read_text())
+    cell = data["cells"][0]
+    assert [r["train_seed"] for r in data["runs"]] == cell["train_seeds"] == [0, 1]
+    mean, low, high = protocol.bootstrap_interval(times)
+    assert np.isclose(cell["time_all"], mean, atol=0.01)
+    assert np.isclose(cell["time_all_low"], low, atol=0.01)
+    assert np.isclose(cell["time_all_high"], high, atol=0.01)
+    assert np.isclose(mean, np.mean([t.mean() for t in times]))
+    assert "3DDC-D over training seeds 0, 1 (checkpoints 1600, 1600): success" in printed
+    with pytest.raises(SystemExit):  # results are never replaced silently
+        eval_py.main(["--run-dir", str(group), *TRIALS, "--no-figure"])
 
 
 @pytest.mark.parametrize("mode", [[], ["--choose"], ["--held-out"]])
@@ -314,6 +393,33 @@ def test_held_out_worlds_side_by_side_with_bug2(tmp_path):
     assert (out / "worlds.png").stat().st_size > 0 and (out / "obstacles.png").stat().st_size
     with pytest.raises(SystemExit):  # results are never replaced silently
         eval_py.main(["--held-out", "--trials", "6", "--out", str(out)])
+
+
+@pytest.mark.slow
+def test_held_out_takes_a_groups_seeds_and_keeps_two_runs_of_one_seed_apart(tmp_path):
+    group, other = tmp_path / "group", tmp_path / "other"
+    for seed, chosen in ((0, 100), (1, 200)):
+        for step in (100, 200):
+            fake_run(checkpoint.seed_dir(group, seed), step=step, seed=seed, key=step + seed,
+                     env={"scenario": 2})
+        choice(checkpoint.seed_dir(group, seed), chosen)
+    fake_run(other, step=300, key=7, env={"scenario": 2})  # seed 0 as well
+    choice(other, 300)
+    out = tmp_path / "held"
+    assert eval_py.main(["--held-out", "--run-dir", str(group), "--run-dir", str(other),
+                         "--step", "chosen", "--trials", "6", "--episode-length", "30",
+                         "--out", str(out), "--no-figure"]) == 0
+    data = json.loads((out / "results.json").read_text())
+    assert [(r["run_dir"], r["checkpoint_step"]) for r in data["runs"]] == [
+        (None, None), (str(group / "seed0"), 100), (str(group / "seed1"), 200),
+        (str(other), 300)]
+    assert [c["train_seeds"] for c in data["cells"]] == [[0, 1]]  # the group's cell only
+    ours = [r["metrics"]["success"] for r in data["runs"][1:3]]
+    assert np.isclose(data["cells"][0]["success"], np.mean(ours))
+    assert sorted(p.name for p in (out / "trials").iterdir()) == [
+        "3DBUG2.csv", "3DDC-D-seed0-other.csv", "3DDC-D-seed0.csv", "3DDC-D-seed1.csv"]
+    assert ("3DDC-D over training seeds 0, 1 (checkpoints 100, 200): success"
+            in (out / "held-out.md").read_text())
 
 
 @pytest.mark.slow

@@ -392,6 +392,23 @@ def format_result(r: Result) -> str:
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 
 
+def over_seeds(cell: Cell) -> str:
+    """One line: a cell's figures over its training seeds, mean and 95 % interval."""
+    c = cell.summary()
+    seeds = ", ".join(str(s) for s in c["train_seeds"])
+    steps = ", ".join(str(r.checkpoint_step) for r in cell.results)
+    succ = [100 * c[k] for k in ("success", "success_low", "success_high")]
+    line = (f"{c['approach']} over training seeds {seeds} (checkpoints {steps}): success "
+            f"{_ci(*succ, 1, ' %')}")
+    if c["task"] == "waypoint":
+        line += (", waypoints " + _ci(c["waypoint_pct"], c["waypoint_pct_low"],
+                                      c["waypoint_pct_high"], 1, " %"))
+    time = _ci(c["time_all"], c["time_all_low"], c["time_all_high"], 1, " s")
+    return (line + f", time, all trials {time}; {c['n_collision']:g} collisions and "
+            f"{c['n_timeout']:g} time-outs per seed (mean and {100 * LEVEL:.0f} % interval: "
+            "bootstrap over seeds and trials)")
+
+
 def held_out_table(results: list[Result]) -> str:
     """Markdown: the approaches on the same held-out worlds, and success by obstacle
     count (trials in brackets)."""
