@@ -404,8 +404,8 @@ def over_seeds(cell: Cell) -> str:
         line += (", waypoints " + _ci(c["waypoint_pct"], c["waypoint_pct_low"],
                                       c["waypoint_pct_high"], 1, " %"))
     time = _ci(c["time_all"], c["time_all_low"], c["time_all_high"], 1, " s")
-    return (line + f", time, all trials {time}; {c['n_collision']:g} collisions and "
-            f"{c['n_timeout']:g} time-outs per seed (mean and {100 * LEVEL:.0f} % interval: "
+    return (line + f", time, all trials {time}; {c['n_collision']:.1f} collisions and "
+            f"{c['n_timeout']:.1f} time-outs per seed (mean and {100 * LEVEL:.0f} % interval: "
             "bootstrap over seeds and trials)")
 
 
