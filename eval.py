@@ -182,6 +182,14 @@ def _runs(run_dir: Path) -> dict[int | None, Path]:
     return {s: checkpoint.seed_dir(run_dir, s) for s in seeds} or {None: run_dir}
 
 
+def _output(out: Path | None, run_dir: Path | None, group: bool, default: Path) -> Path:
+    """Where one run's results go: --out (its seed<S>/ in there, for a group's run) or, without
+    --out, `default`."""
+    if out is None:
+        return default
+    return out / run_dir.name if group else out
+
+
 def _step(prog: str, run_dir: Path, step: int | str | None) -> int | None:
     """--step for one run: N, None (its latest) or, for 'chosen', the step that its
     --choose wrote to RUN/choose-seed<S>/choose.json."""
@@ -252,8 +260,8 @@ def single(prog: str, args, env_fields: dict, run_dir: Path | None) -> int:
     fmt = _video_format(prog, args) if args.video else None
     plan = []  # (run, policy, output folder, stem, extension of the video)
     for seed, d in runs.items():
-        out = ((args.out / f"seed{seed}" if group else args.out) if args.out is not None
-               else d / "eval" if d is not None else Path("runs") / protocol.BUG2)
+        out = _output(args.out, d, group,
+                      d / "eval" if d is not None else Path("runs") / protocol.BUG2)
         step = policies[seed].step if args.step is not None else None
         stem = base + ("" if step is None else f"-step{step}")
         names = [f"{stem}.{ext}" for ext in ("json", "csv") + (() if args.no_figure else
@@ -383,7 +391,7 @@ def choose(prog: str, args, env_fields: dict) -> int:
     from uavjax import checkpoint, protocol
 
     runs = _runs(args.run_dir[0])  # a group's folder: a choice per seed<S>/ run
-    seeds = None not in runs
+    group = None not in runs
     steps = {}
     for run_dir in runs.values():
         held = checkpoint.all_steps(run_dir)
@@ -391,8 +399,8 @@ def choose(prog: str, args, env_fields: dict) -> int:
             cli.fail(prog, str(checkpoint.no_checkpoint(run_dir)))
         steps[run_dir] = held[-args.last:] if args.last is not None else held
     folder = f"choose-seed{args.seed}"
-    outs = {run_dir: (run_dir / folder if args.out is None else
-                      args.out / run_dir.name if seeds else args.out) for run_dir in runs.values()}
+    outs = {run_dir: _output(args.out, run_dir, group, run_dir / folder)
+            for run_dir in runs.values()}
     for out in outs.values():
         cli.check_new_output(prog, out, "output folder", args.overwrite)
     envs = {name: cli.make_env(prog, {"task": "nav"} | env_fields | fields)
@@ -400,7 +408,7 @@ def choose(prog: str, args, env_fields: dict) -> int:
     chosen = {s: _choose_run(prog, args, envs, run_dir, steps[run_dir], outs[run_dir],
                              "" if s is None else f"seed {s} ")
               for s, run_dir in runs.items()}
-    if seeds:
+    if group:
         print("chosen: " + ", ".join(f"seed {s} step {step}" for s, step in chosen.items()))
     return 0
 
