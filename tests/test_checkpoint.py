@@ -169,5 +169,5 @@ def test_init_from_starts_a_new_run_from_another_runs_learner(tmp_path):
             training.train(wrong, tmp_path / "other", progress=False, env=StubEnv())
         message = str(err.value)
         assert "\n" not in message and message.startswith(f"cannot start from {bad}")
-        assert (match or "mlp_hidden=32, not 16") in message
+        assert (match or "mlp_hidden=32, not 16 (give --mlp-hidden 32)") in message
         assert not (tmp_path / "other").exists()  # refused before anything was made

@@ -281,8 +281,10 @@ def check_learner_source(run_dir: str | Path, wanted: TrainConfig) -> None:
     saved = read_config(run_dir)
     for name in NETWORK_FIELDS:
         if getattr(saved, name) != getattr(wanted, name):
+            flag = f"--{name.replace('_', '-')} {getattr(saved, name)}"
             raise CheckpointError(f"cannot start from {run_dir}: it was trained with {name}="
-                                  f"{getattr(saved, name)!r}, not {getattr(wanted, name)!r}")
+                                  f"{getattr(saved, name)!r}, not {getattr(wanted, name)!r} "
+                                  f"(give {flag})")
 
 
 def restore_learner(run_dir: str | Path, template: Any) -> tuple[int, Any]:
