@@ -45,9 +45,9 @@ class TrainConfig:
     net: str | None = _f(None, "actor network; default lstm (td3, sac), mlp (ddpg)",
                          choices=NETS)
     seq_len: int | None = _f(None, "replayed sequence length L (lstm; 1 = the authors' "
-                             "memoryless LSTM: for td3 in scenario 2, 90 % at a median "
-                             "of 907 k transitions over 3 seeds, RESULTS.md); default 8 "
-                             "for lstm, 1 for mlp")
+                             "memoryless LSTM: td3, scenario 2, 90 % at a median of 907 k "
+                             "transitions over 3 seeds, 8 at 1.61 M on one; RESULTS.md); "
+                             "default 8 for lstm, 1 for mlp")
     burn_in: int | None = _f(None, "steps before each sequence that only warm the LSTM state; "
                              "default 4 for lstm with L > 1, else 0")
 
