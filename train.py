@@ -4,7 +4,8 @@ Approaches: --algo td3 (3DDC-D, LSTM actor), --algo sac (3DDC-S, LSTM actor),
 --algo ddpg (3DNDRL-D, MLP), --algo sac --net mlp (3DNDRL-S); or --approach with the paper's
 name. Every field of the config tree (uavjax.agents.config.TrainConfig and its EnvConfig)
 is an option. Writes RUN_DIR/{config.json, progress.csv, episodes.csv, tb/, checkpoints/};
---resume RUN_DIR continues a run from its last checkpoint.
+--resume RUN_DIR continues a run from its last checkpoint; Ctrl-C (SIGINT) or SIGTERM (`kill`,
+a scheduler's stop) ends a run with the command that continues it.
 
 --seeds 0,1,2 trains one independent agent per seed in one process (vmapped), each into
 its own run directory RUN_DIR/seed<S>/; --resume RUN_DIR resumes all of them.
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import signal
 import sys
 import time
 from pathlib import Path
@@ -26,6 +28,13 @@ from uavjax import cli
 
 # The options that --resume may change (neither touches the training state).
 _RESUMABLE = {"total_steps", "keep_checkpoints"}
+
+
+def _on_sigterm(signum, frame):
+    from uavjax import training
+
+    training.STOP.set()  # the loop stops before its next chunk if the raise below is lost
+    raise training.Stopped
 
 
 def _parser() -> tuple[cli.Parser, list[str]]:
@@ -140,6 +149,7 @@ def _train(prog: str, config, run_dir: Path, seeds: list[int] | None, resume: bo
           f"{config.total_steps:,} steps, {who}"
           f"{f', split over {split} devices' if split > 1 else ''} -> {run_dir}", flush=True)
     start = time.time()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         if seeds:
             results = training.train_group(config, seeds, run_dir, resume=resume,
@@ -154,10 +164,14 @@ def _train(prog: str, config, run_dir: Path, seeds: list[int] | None, resume: bo
     except (training.NonFiniteError, checkpoint.CheckpointWriteError) as err:
         print(f"{prog}: error: {err}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print(f"\n{prog}: interrupted; continue with: python train.py --resume {run_dir}",
-              file=sys.stderr)
-        return 130
+    except (KeyboardInterrupt, training.Stopped) as err:
+        stopped = isinstance(err, training.Stopped)
+        print(f"\n{prog}: {'terminated (SIGTERM)' if stopped else 'interrupted'}; continue "
+              f"with: python train.py --resume {run_dir}", file=sys.stderr)
+        return 143 if stopped else 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        training.STOP.clear()
     for result, path in zip(results, dirs):
         print(f"train.py: done in {time.time() - start:.0f} s: step {int(result['step']):,}, "
               f"eval success {result['eval_success']:.2f}, collision "

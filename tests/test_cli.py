@@ -2,8 +2,11 @@
 real subprocesses, so no traceback hides behind `main`); options come from the config
 tree (train.py end to end: test_training for one seed, test_seeds for --seeds)."""
 
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -188,6 +191,25 @@ def test_train_paper_skips_finished_seeds_and_resumes_unfinished_ones(tmp_path, 
     assert "was trained with num_envs=32, not 16" in one_line_exit_2(
         train_py.main, ["--paper", "--seeds", "0,1,2", "--run-dir", str(root),
                         "--num-envs", "16"], capsys)
+
+
+@pytest.mark.parametrize("signum, how, code", [(signal.SIGTERM, "terminated (SIGTERM)", 143),
+                                                (signal.SIGINT, "interrupted", 130)])
+def test_a_stopped_run_says_how_to_continue(signum, how, code, tmp_path, capsys, monkeypatch):
+    from uavjax import training
+
+    def stopped(*args, **kw):  # the signal, as `kill` or a scheduler sends it, mid-training
+        os.kill(os.getpid(), signum)
+        time.sleep(5)
+        raise AssertionError("the signal did not stop the run")
+
+    monkeypatch.setattr(training, "train", stopped)
+    before = signal.getsignal(signal.SIGTERM)
+    run_dir = tmp_path / "run"
+    assert train_py.main(["--algo", "td3", "--run-dir", str(run_dir), "--no-progress"]) == code
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        f"train.py: {how}; continue with: python train.py --resume {run_dir}")
+    assert signal.getsignal(signal.SIGTERM) is before  # the handler is train.py's only inside
 
 
 def test_resume_of_a_corrupt_run_is_one_line(tmp_path, capsys):

@@ -116,6 +116,25 @@ def test_same_seed_same_run_other_seed_other_run(tmp_path):
     assert "episodes.csv differs" in reliability._same_run(tmp_path / "a", tmp_path / "c")
 
 
+def test_a_stop_request_stops_before_the_next_chunk(tmp_path, monkeypatch):
+    """training.STOP (set by train.py's SIGTERM handler, whose own raise can be lost in a
+    callback) stops the loop after the checkpoint being written, and the run resumes."""
+    real_save = checkpoint.save
+
+    def save_then_ask_to_stop(*args, **kw):
+        real_save(*args, **kw)
+        training.STOP.set()
+
+    monkeypatch.setattr(checkpoint, "save", save_then_ask_to_stop)
+    try:
+        with pytest.raises(training.Stopped):
+            train(TINY, tmp_path / "run")
+    finally:
+        training.STOP.clear()
+    assert checkpoint.latest_step(tmp_path / "run") == TINY.resolve().chunks_per_eval * \
+        TINY.resolve().steps_per_chunk < TINY.total_steps
+
+
 def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path, monkeypatch):
     whole, killed = tmp_path / "whole", tmp_path / "killed"
     train(TINY, whole)

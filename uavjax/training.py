@@ -22,6 +22,7 @@ import collections
 import dataclasses
 import functools
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Sequence
@@ -222,6 +223,18 @@ class Trainer:
         return params, opt, updates, metrics
 
 
+STOP = threading.Event()
+"""Set to stop training before its next chunk (train.py's SIGTERM handler sets it: an
+exception that a signal handler raises is lost where it lands in a callback such as jax's
+gc hook, so the loop checks this flag as well)."""
+
+
+class Stopped(BaseException):
+    """Training stopped by STOP or a signal; a BaseException, as KeyboardInterrupt is, so that
+    no `except Exception` on the way turns it into another error. The last checkpoint
+    resumes."""
+
+
 def seed_state(ts: Any, k: int) -> Any:
     """Seed k's slice of a state stacked on the seed axis (what a run's checkpoint holds)."""
     return jax.tree.map(lambda x: x[k], ts)
@@ -377,6 +390,8 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
                cfg.steps_per_chunk, unit="step", disable=not progress, dynamic_ncols=True)
     try:
         for chunk in range(start_chunk, cfg.num_chunks):
+            if STOP.is_set():
+                raise Stopped
             tic = time.time()
             ts, out = trainer.chunk(ts)
             out = sharding.fetch(out)
