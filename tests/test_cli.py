@@ -195,7 +195,8 @@ def test_train_paper_skips_finished_seeds_and_resumes_unfinished_ones(tmp_path, 
 
 @pytest.mark.parametrize("signum, how, code", [(signal.SIGTERM, "terminated (SIGTERM)", 143),
                                                 (signal.SIGINT, "interrupted", 130)])
-def test_a_stopped_run_says_how_to_continue(signum, how, code, tmp_path, capsys, monkeypatch):
+def test_a_stopped_run_says_how_to_continue(signum, how, code, tmp_path, capsys, monkeypatch,
+                                            request):
     from uavjax import training
 
     def stopped(*args, **kw):  # the signal, as `kill` or a scheduler sends it, mid-training
@@ -204,6 +205,10 @@ def test_a_stopped_run_says_how_to_continue(signum, how, code, tmp_path, capsys,
         raise AssertionError("the signal did not stop the run")
 
     monkeypatch.setattr(training, "train", stopped)
+    # Ctrl-C's KeyboardInterrupt, also where the tests run in the background (whose shell
+    # starts them with SIGINT ignored).
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    request.addfinalizer(lambda: signal.signal(signal.SIGINT, previous))
     before = signal.getsignal(signal.SIGTERM)
     run_dir = tmp_path / "run"
     assert train_py.main(["--algo", "td3", "--run-dir", str(run_dir), "--no-progress"]) == code
