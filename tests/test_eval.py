@@ -4,6 +4,7 @@ of BUG2 and a checkpoint on paired trials and the --paper sweep in the real env 
 scenario 1, 8 trials)."""
 
 import csv
+import dataclasses
 import json
 import re
 
@@ -163,6 +164,12 @@ def test_waypoint_verdicts_compare_success_and_waypoints():
     assert ("| 1 | 100 [100, 100] | 41 % | beats / beats | 80.00 [80.00, 80.00] | 85.88 ± "
             "67.88 |") in row
     assert "| 100.0 [100.0, 100.0] | 51.632 % |" in row
+    # Collisions and time-outs per seed: a mean over the seeds, to one decimal.
+    seeds = [dataclasses.replace(r, train_seed=k, metrics={**r.metrics, "n_collision": n})
+             for k, n in enumerate((0, 1, 1))]
+    table = protocol.markdown_tables({(2, "waypoint", "3DDC-D"): protocol.Cell(seeds)})
+    row = [line for line in table.splitlines() if line.startswith("| 2 | 3DDC-D")][0]
+    assert "| 51.632 % | 0.7 | 0.0 |" in row
 
 
 def test_bootstrap_interval_on_constructed_data():

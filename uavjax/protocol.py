@@ -473,7 +473,7 @@ def markdown_tables(cells: dict[tuple[int, str, str], Cell | None]) -> str:
                     if wp:
                         row += [_ci(c["waypoint_pct"], c["waypoint_pct_low"],
                                     c["waypoint_pct_high"], 1), f"{paper[3]} %"]
-                    row += [f"{c['n_collision']:g}", f"{c['n_timeout']:g}", _runs(cell)]
+                    row += [f"{c['n_collision']:.1f}", f"{c['n_timeout']:.1f}", _runs(cell)]
                 lines.append("| " + " | ".join(row) + " |")
         if wp:
             lines += ["", "vs paper: success / waypoint percentage."]
