@@ -133,6 +133,8 @@ def test_a_stop_request_stops_before_the_next_chunk(tmp_path, monkeypatch):
         training.STOP.clear()
     assert checkpoint.latest_step(tmp_path / "run") == TINY.resolve().chunks_per_eval * \
         TINY.resolve().steps_per_chunk < TINY.total_steps
+    train(TINY, tmp_path / "run", resume=True)
+    assert checkpoint.latest_step(tmp_path / "run") == TINY.total_steps
 
 
 def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path, monkeypatch):
