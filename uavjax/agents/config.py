@@ -60,7 +60,8 @@ class TrainConfig:
     # Sizes.
     seed: int = _f(0, "seed of everything (same seed, same numbers on CPU)")
     total_steps: int = _f(3_000_000, "transitions to collect")
-    num_envs: int = _f(64, "parallel envs")
+    num_envs: int = _f(64, "parallel envs (256 with --updates-per-step 8 measured no faster "
+                       "to 90 %: sac, scenario 2, one seed; RESULTS.md)")
     chunk_steps: int = _f(25, "vectorised env steps per jitted call (progress bar period)")
     updates_per_step: int = _f(4, "gradient updates per vectorised env step")
     batch_size: int = _f(256, "transitions per gradient update (sequences x L)")
