@@ -131,10 +131,12 @@ def test_a_stop_request_stops_before_the_next_chunk(tmp_path, monkeypatch):
             train(TINY, tmp_path / "run")
     finally:
         training.STOP.clear()
+        monkeypatch.setattr(checkpoint, "save", real_save)
     assert checkpoint.latest_step(tmp_path / "run") == TINY.resolve().chunks_per_eval * \
         TINY.resolve().steps_per_chunk < TINY.total_steps
     train(TINY, tmp_path / "run", resume=True)
     assert checkpoint.latest_step(tmp_path / "run") == TINY.total_steps
+    assert not training.STOP.is_set()
 
 
 def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path, monkeypatch):
