@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import shlex
 import signal
 import sys
 import time
@@ -81,7 +82,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.seeds is not None and "seed" in given:
         cli.fail(prog, "--seed and --seeds: give one or the other")
     if args.paper:
-        return _paper(prog, args, given)
+        again = shlex.join(["python", "train.py", *(sys.argv[1:] if argv is None else argv)])
+        return _paper(prog, args, given, again)
     if args.approach:
         if "algo" in given or "net" in given:
             cli.fail(prog, "--approach sets --algo and --net; give one or the other")
@@ -132,8 +134,11 @@ def _check_devices(prog: str, devices: int | None, seeds: int, num_envs: int) ->
 
 
 def _train(prog: str, config, run_dir: Path, seeds: list[int] | None, resume: bool,
-           progress: bool, devices: int | None) -> int:
-    """One run (or a group of seeds) to its end; the exit code."""
+           progress: bool, devices: int | None, again: str | None = None) -> int:
+    """One run (or a group of seeds) to its end; the exit code.
+
+    A stopped run says how to continue: `again`, or else `--resume run_dir`.
+    """
     import absl.logging
     import jax
 
@@ -166,8 +171,9 @@ def _train(prog: str, config, run_dir: Path, seeds: list[int] | None, resume: bo
         return 1
     except (KeyboardInterrupt, training.Stopped) as err:
         stopped = isinstance(err, training.Stopped)
+        again = again or shlex.join(["python", "train.py", "--resume", str(run_dir)])
         print(f"\n{prog}: {'terminated (SIGTERM)' if stopped else 'interrupted'}; continue "
-              f"with: python train.py --resume {run_dir}", file=sys.stderr)
+              f"with: {again}", file=sys.stderr)
         return 143 if stopped else 130
     finally:
         signal.signal(signal.SIGTERM, previous)
@@ -184,8 +190,11 @@ def _train(prog: str, config, run_dir: Path, seeds: list[int] | None, resume: bo
 _PAPER_SETS = {"algo", "net", "total_steps"}
 
 
-def _paper(prog: str, args, given: dict) -> int:
-    """The paper's sweep, one group of seeds per approach and scenario; the exit code."""
+def _paper(prog: str, args, given: dict, again: str) -> int:
+    """The paper's sweep, one group of seeds per approach and scenario; the exit code.
+
+    `again` is the sweep's own command line: a stopped group says to rerun it.
+    """
     from uavjax import checkpoint, training
     from uavjax.agents.config import APPROACHES, PAPER_BUDGETS, TrainConfig
     from uavjax.configtree import diff
@@ -226,7 +235,7 @@ def _paper(prog: str, args, given: dict) -> int:
         for key, resume in (("resume", True), ("new", False)):
             if todo[key]:
                 code = _train(prog, config, group_dir, todo[key], resume,
-                              not args.no_progress, args.devices)
+                              not args.no_progress, args.devices, again)
                 if code:
                     return code
     return 0

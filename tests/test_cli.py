@@ -217,6 +217,24 @@ def test_a_stopped_run_says_how_to_continue(signum, how, code, tmp_path, capsys,
     assert signal.getsignal(signal.SIGTERM) is before  # the handler is train.py's only inside
 
 
+def test_a_stopped_sweep_says_to_run_the_sweep_again(tmp_path, capsys, monkeypatch):
+    from uavjax import training
+
+    def stopped(*args, **kw):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)
+        raise AssertionError("the signal did not stop the sweep")
+
+    monkeypatch.setattr(training, "train_group", stopped)
+    argv = ["--paper", "--seeds", "0,1", "--run-dir", str(tmp_path / "my sweep"),
+            "--no-progress"]
+    assert train_py.main(argv) == 143
+    # The whole sweep's command, not the one group's --resume (which would stop after it).
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        "train.py: terminated (SIGTERM); continue with: python train.py --paper --seeds 0,1 "
+        f"--run-dir '{tmp_path / 'my sweep'}' --no-progress")
+
+
 def test_resume_of_a_corrupt_run_is_one_line(tmp_path, capsys):
     run_dir = tmp_path / "run"
     (run_dir / "checkpoints" / "128").mkdir(parents=True)
