@@ -225,6 +225,33 @@ def test_updates_stay_finite_and_fit_the_critic(algo, net):
         assert float(m["alpha"][-1]) != pytest.approx(cfg.init_alpha)
 
 
+def test_critic_layer_norm_by_hand():
+    """`critic_layer_norm`: each hidden layer is Dense -> LayerNorm -> ReLU, against numpy."""
+    agent = agent_for("td3", "lstm", critic_layer_norm=True)
+    params, _ = jax.jit(agent.init)(jax.random.PRNGKey(0))
+    obs = np.asarray(jax.random.uniform(jax.random.PRNGKey(1), (5, OBS), maxval=5.0))
+    action = np.asarray(jax.random.uniform(jax.random.PRNGKey(2), (5, 3), minval=-1))
+    layers = params.critic["params"]
+    # Perturb the LayerNorm scales and biases off their initial 1 and 0, so both are used.
+    layers = jax.tree.map(lambda v: v + 0.1 * jax.random.normal(jax.random.PRNGKey(3), v.shape),
+                          layers)
+    q = np.asarray(agent.critic.apply({"params": layers}, obs, action))
+    x0 = np.concatenate([obs * np.asarray(agent.critic.scale), action], axis=-1)
+    for head in range(2):
+        x = x0
+        for i in range(2):
+            dense = layers[f"Dense_{3 * head + 1 + i}"]  # Dense_{3 head}: the head's output
+            norm = layers[f"LayerNorm_{2 * head + i}"]
+            h = x @ np.asarray(dense["kernel"]) + np.asarray(dense["bias"])
+            h = (h - h.mean(-1, keepdims=True)) / np.sqrt(h.var(-1, keepdims=True) + 1e-6)
+            x = np.maximum(h * np.asarray(norm["scale"]) + np.asarray(norm["bias"]), 0.0)
+        out = layers[f"Dense_{3 * head}"]
+        want = x @ np.asarray(out["kernel"])[:, 0] + np.asarray(out["bias"])[0]
+        np.testing.assert_allclose(q[:, head], want, rtol=2e-4, atol=2e-4)
+    plain, _ = jax.jit(agent_for("td3", "lstm").init)(jax.random.PRNGKey(0))
+    assert "LayerNorm_0" not in plain.critic["params"]  # off by default
+
+
 @pytest.mark.parametrize("kw, message", [
     (dict(algo="ppo"), "unknown algorithm"),
     (dict(net="gru"), "unknown network"),

@@ -40,8 +40,8 @@ from uavjax.configtree import diff
 
 # Fields that fix the shapes of the TrainingState: a checkpoint must agree on all of them
 # ("env": the whole environment config; a run resumes in the world it was trained in).
-SHAPE_FIELDS = ("algo", "net", "seq_len", "burn_in", "lstm_size", "mlp_hidden", "num_envs",
-                "buffer_size", "batch_size", "env")
+SHAPE_FIELDS = ("algo", "net", "seq_len", "burn_in", "lstm_size", "mlp_hidden",
+                "critic_layer_norm", "num_envs", "buffer_size", "batch_size", "env")
 # The item of the state's subtree `buffer`, which only the latest checkpoint keeps.
 BUFFER = "buffer"
 
@@ -269,7 +269,7 @@ def restore_state(run_dir: str | Path, template: Any, report=print,
 
 
 # Fields that fix the shapes of the networks and optimiser states (what `init_from` takes).
-NETWORK_FIELDS = ("algo", "net", "lstm_size", "mlp_hidden")
+NETWORK_FIELDS = ("algo", "net", "lstm_size", "mlp_hidden", "critic_layer_norm")
 
 
 def check_learner_source(run_dir: str | Path, wanted: TrainConfig) -> None:

@@ -4,7 +4,8 @@
   Dense(6) (SAC: the parameters of brax's `NormalTanhDistribution`).
 - MLP actor: 3 x 512 ReLU -> the same heads.
 - Critic: MLP of (observation, action) -> one Q value per head; twin heads for TD3/SAC,
-  one for DDPG. 2 x 512 beside the LSTM actors (authors' code), 3 x 512 beside the MLP ones.
+  one for DDPG. 2 x 512 beside the LSTM actors (authors' code), 3 x 512 beside the MLP ones;
+  optionally a LayerNorm after each hidden layer (`critic_layer_norm`).
 
 Every actor is called as `actor.apply(params, obs, carry) -> (out, carry)`; the carry of an
 MLP actor is the empty tuple, so acting, replay and `load_policy` treat both nets alike.
@@ -21,9 +22,10 @@ import jax.numpy as jnp
 Carry = tuple  # (c, h) of an LSTM, or () for an MLP
 
 
-def _mlp(x: jnp.ndarray, hidden: Sequence[int]) -> jnp.ndarray:
+def _mlp(x: jnp.ndarray, hidden: Sequence[int], layer_norm: bool = False) -> jnp.ndarray:
     for width in hidden:
-        x = nn.relu(nn.Dense(width)(x))
+        x = nn.Dense(width)(x)
+        x = nn.relu(nn.LayerNorm()(x) if layer_norm else x)
     return x
 
 
@@ -60,11 +62,13 @@ class Critic(nn.Module):
     heads: int
     scale: tuple[float, ...]
     hidden: Sequence[int] = (512, 512)
+    layer_norm: bool = False  # after each hidden Dense, before its ReLU
 
     @nn.compact
     def __call__(self, obs: jnp.ndarray, action: jnp.ndarray) -> jnp.ndarray:
         x = jnp.concatenate([obs * jnp.asarray(self.scale, obs.dtype), action], axis=-1)
-        qs = [nn.Dense(1)(_mlp(x, self.hidden))[..., 0] for _ in range(self.heads)]
+        qs = [nn.Dense(1)(_mlp(x, self.hidden, self.layer_norm))[..., 0]
+              for _ in range(self.heads)]
         return jnp.stack(qs, axis=-1)
 
 
