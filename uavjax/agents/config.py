@@ -27,8 +27,9 @@ APPROACHES = {
 # The paper's training sweep (`train.py --paper`): transitions per approach and scenario,
 # navigation task, wind on, chosen from the measured curves of RESULTS.md (each a little
 # past where its evaluation first held >= 90 %; docs/design.md, "The paper's sweep").
+# 3DDC-D in scenario 1: 1 M, since two of three seeds were still rising at 600 000.
 PAPER_BUDGETS = {
-    ("3DDC-D", 1): 600_000, ("3DDC-S", 1): 600_000,
+    ("3DDC-D", 1): 1_000_000, ("3DDC-S", 1): 600_000,
     ("3DNDRL-D", 1): 600_000, ("3DNDRL-S", 1): 600_000,
     ("3DDC-D", 2): 2_000_000, ("3DDC-S", 2): 1_500_000,
     ("3DNDRL-D", 2): 1_000_000, ("3DNDRL-S", 2): 1_000_000,
