@@ -87,7 +87,8 @@ class TrainConfig:
     mlp_hidden: int = _f(512, "width of the MLP layers (actor 3 layers; critic 2 beside an "
                          "lstm actor, 3 beside an mlp one)")
     critic_layer_norm: bool = _f(False, "LayerNorm after each hidden layer of the critics "
-                                 "(before the ReLU, as in the critics of BRO, Nauman et al. 2024)")
+                                 "(before the ReLU, as in BRO's critics; measured 1.25 times "
+                                 "slower to 90 %: sac, scenario 2, one seed; RESULTS.md)")
 
     # Fine-tuning.
     init_from: str | None = _f(None, "fine-tune: start from the networks, target networks and "
