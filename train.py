@@ -35,6 +35,7 @@ def _on_sigterm(signum, frame):
     from uavjax import training
 
     training.STOP.set()  # the loop stops before its next chunk if the raise below is lost
+    # (in a finaliser such as jax's gc callback; _train keeps Python from printing it there)
     raise training.Stopped
 
 
@@ -155,6 +156,13 @@ def _train(prog: str, config, run_dir: Path, seeds: list[int] | None, resume: bo
           f"{f', split over {split} devices' if split > 1 else ''} -> {run_dir}", flush=True)
     start = time.time()
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    hook = sys.unraisablehook
+
+    def quiet_stops(unraisable):  # the handler's raise, lost in a finaliser: STOP has it
+        if not issubclass(unraisable.exc_type, training.Stopped):
+            hook(unraisable)
+
+    sys.unraisablehook = quiet_stops
     try:
         if seeds:
             results = training.train_group(config, seeds, run_dir, resume=resume,
@@ -177,6 +185,7 @@ def _train(prog: str, config, run_dir: Path, seeds: list[int] | None, resume: bo
         return 143 if stopped else 130
     finally:
         signal.signal(signal.SIGTERM, previous)
+        sys.unraisablehook = hook
         training.STOP.clear()
     for result, path in zip(results, dirs):
         print(f"train.py: done in {time.time() - start:.0f} s: step {int(result['step']):,}, "

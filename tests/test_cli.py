@@ -217,6 +217,29 @@ def test_a_stopped_run_says_how_to_continue(signum, how, code, tmp_path, capsys,
     assert signal.getsignal(signal.SIGTERM) is before  # the handler is train.py's only inside
 
 
+def test_a_sigterm_inside_a_finaliser_stops_quietly(tmp_path, capsys, monkeypatch):
+    from uavjax import training
+
+    class Finaliser:  # as jax's gc callback: Python ignores what a finaliser raises
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)
+
+    def stopped(*args, **kw):
+        Finaliser()  # collected at once; the handler's raise lands in its __del__ and is lost
+        assert training.STOP.is_set()
+        raise training.Stopped  # as the loop does before its next chunk
+
+    monkeypatch.setattr(training, "train", stopped)
+    monkeypatch.setattr(sys, "unraisablehook", sys.__unraisablehook__)  # Python's, not pytest's
+    run_dir = tmp_path / "run"
+    assert train_py.main(["--algo", "td3", "--run-dir", str(run_dir), "--no-progress"]) == 143
+    # No "Exception ignored in ... Stopped" traceback before the one line that says what next.
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"train.py: terminated (SIGTERM); continue with: python train.py --resume {run_dir}"]
+    assert sys.unraisablehook is sys.__unraisablehook__
+
+
 def test_a_stopped_sweep_says_to_run_the_sweep_again(tmp_path, capsys, monkeypatch):
     from uavjax import training
 
