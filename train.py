@@ -111,6 +111,9 @@ def main(argv: list[str] | None = None) -> int:
                                    f"and --keep-checkpoints may change)")
             config = wanted
         else:
+            if given.get("init_from"):  # the source's algorithm and widths, unless given
+                saved = training.learner_source_config(given["init_from"])
+                given = {name: getattr(saved, name) for name in checkpoint.NETWORK_FIELDS} | given
             config = cli.build_config(TrainConfig, given).resolve()
             run_dir = args.run_dir or _default_run_dir(config, seeds)
             if config.init_from:  # before the default run directory is made

@@ -258,6 +258,33 @@ def test_a_stopped_sweep_says_to_run_the_sweep_again(tmp_path, capsys, monkeypat
         f"--run-dir '{tmp_path / 'my sweep'}' --no-progress")
 
 
+def test_init_from_takes_the_sources_algorithm_and_widths(tmp_path, capsys, monkeypatch):
+    import dataclasses
+
+    from stub_env import TINY, StubEnv
+    from uavjax import training
+
+    source = tmp_path / "source"
+    training.train(dataclasses.replace(TINY, algo="sac", total_steps=2 * 16 * 8), source,
+                   progress=False, env=StubEnv())
+    configs = []
+
+    def train(config, *args, **kw):  # the config train.py builds; no second training
+        configs.append(config)
+        return dict.fromkeys(("step", "eval_success", "eval_collision", "eval_timeout"), 0)
+
+    monkeypatch.setattr(training, "train", train)
+    argv = ["--init-from", str(source), "--run-dir", str(tmp_path / "tuned"), "--no-progress"]
+    assert train_py.main(argv) == 0
+    (config,) = configs
+    assert (config.algo, config.net, config.mlp_hidden, config.lstm_size) == ("sac", "lstm", 32,
+                                                                            32)
+    assert config.seq_len == 8 and config.init_from == str(source)  # resolved as for sac
+    # An option given that the source does not have is refused as before, with the flag.
+    assert "was trained with algo='sac', not 'td3' (give --algo sac)" in one_line_exit_2(
+        train_py.main, argv + ["--algo", "td3"], capsys)
+
+
 def test_resume_of_a_corrupt_run_is_one_line(tmp_path, capsys):
     run_dir = tmp_path / "run"
     (run_dir / "checkpoints" / "128").mkdir(parents=True)

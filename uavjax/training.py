@@ -433,6 +433,15 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
     return last
 
 
+def learner_source_config(init_from: str | Path) -> TrainConfig:
+    """The config of the run that `init_from` names (of a group, its first seed's)."""
+    source = Path(init_from)
+    if not source.is_dir():
+        raise checkpoint.CheckpointError(f"cannot start from {source}: run directory not found")
+    group = group_seeds(source)
+    return checkpoint.read_config(seed_dir(source, group[0]) if group else source)
+
+
 def learner_sources(cfg: TrainConfig, seeds: Sequence[int]) -> list[Path]:
     """The run each seed fine-tunes from (`cfg.init_from`: a run directory, or a group whose
     seed<S>/ gives seed S its own), each checked (`checkpoint.check_learner_source`: one

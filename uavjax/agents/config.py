@@ -92,8 +92,9 @@ class TrainConfig:
 
     # Fine-tuning.
     init_from: str | None = _f(None, "fine-tune: start from the networks, target networks and "
-                               "optimiser states of this run's latest checkpoint (same algo "
-                               "and widths; fresh envs and replay buffer, step 0)")
+                               "optimiser states of this run's latest checkpoint (its algo, "
+                               "net and widths unless given; fresh envs and replay buffer, "
+                               "step 0)")
 
     # Evaluation and logging.
     eval_every: int = _f(100_000, "transitions between evaluations, logs and checkpoints")
