@@ -112,7 +112,9 @@ def main(argv: list[str] | None = None) -> int:
             config = wanted
         else:
             if given.get("init_from"):  # the source's algorithm and widths, unless given
-                saved = training.learner_source_config(given["init_from"])
+                first = (seeds or [given.get("seed", TrainConfig.seed)])[0]
+                source = training.learner_source_runs(given["init_from"], [first])[0]
+                saved = checkpoint.learner_source_config(source)
                 given = {name: getattr(saved, name) for name in checkpoint.NETWORK_FIELDS} | given
             config = cli.build_config(TrainConfig, given).resolve()
             run_dir = args.run_dir or _default_run_dir(config, seeds)

@@ -272,13 +272,18 @@ def restore_state(run_dir: str | Path, template: Any, report=print,
 NETWORK_FIELDS = ("algo", "net", "lstm_size", "mlp_hidden", "critic_layer_norm")
 
 
-def check_learner_source(run_dir: str | Path, wanted: TrainConfig) -> None:
-    """Refuse to fine-tune `wanted` from a run of another algorithm, network or width (its
-    envs, world and replay settings may differ)."""
+def learner_source_config(run_dir: str | Path) -> TrainConfig:
+    """The config of a run to fine-tune from; one CheckpointError line if there is none."""
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise CheckpointError(f"cannot start from {run_dir}: run directory not found")
-    saved = read_config(run_dir)
+    return read_config(run_dir)
+
+
+def check_learner_source(run_dir: str | Path, wanted: TrainConfig) -> None:
+    """Refuse to fine-tune `wanted` from a run of another algorithm, network or width (its
+    envs, world and replay settings may differ)."""
+    saved = learner_source_config(run_dir)
     for name in NETWORK_FIELDS:
         if getattr(saved, name) != getattr(wanted, name):
             flag = f"--{name.replace('_', '-')} {getattr(saved, name)}"

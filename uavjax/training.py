@@ -433,22 +433,18 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
     return last
 
 
-def learner_source_config(init_from: str | Path) -> TrainConfig:
-    """The config of the run that `init_from` names (of a group, its first seed's)."""
+def learner_source_runs(init_from: str | Path, seeds: Sequence[int]) -> list[Path]:
+    """The run each seed fine-tunes from: `init_from`, or of a group, the seed's seed<S>/."""
     source = Path(init_from)
-    if not source.is_dir():
-        raise checkpoint.CheckpointError(f"cannot start from {source}: run directory not found")
     group = group_seeds(source)
-    return checkpoint.read_config(seed_dir(source, group[0]) if group else source)
+    return [seed_dir(source, s) if s in group else source for s in seeds]
 
 
 def learner_sources(cfg: TrainConfig, seeds: Sequence[int]) -> list[Path]:
-    """The run each seed fine-tunes from (`cfg.init_from`: a run directory, or a group whose
-    seed<S>/ gives seed S its own), each checked (`checkpoint.check_learner_source`: one
-    CheckpointError line) before anything is compiled."""
-    source = Path(cfg.init_from)
-    group = group_seeds(source)
-    runs = [seed_dir(source, s) if s in group else source for s in seeds]
+    """The run each seed fine-tunes from (`learner_source_runs`), each checked
+    (`checkpoint.check_learner_source`: one CheckpointError line) before anything is
+    compiled."""
+    runs = learner_source_runs(cfg.init_from, seeds)
     for run in runs:
         checkpoint.check_learner_source(run, cfg)
     return runs
