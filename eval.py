@@ -24,7 +24,8 @@ seed the run trained longest), and writes tables.md (the paper's Tables 1 and 2,
 beside theirs: the mean over the training seeds with a 95 % interval), results.json (the
 cells and every run's figures), trials/*.csv and one trajectory figure per setting to --out
 (default runs/paper; `--out docs/paper` publishes them in the repository). Existing results
-are never replaced without --overwrite. --video also films the first trials of a single
+are never replaced without --overwrite (with it, --paper first removes the folder's
+old trials/ and figures). --video also films the first trials of a single
 evaluation (uavjax.video: MuJoCo's offscreen renderer) to <stem>.mp4 (or .gif).
 
 --scenario random flies random worlds drawn from the held-out world ids (uavjax.envs.worlds:
@@ -458,6 +459,9 @@ def paper(prog: str, args, env_fields: dict) -> int:
                        "with --run-dir)")
     out = args.out or PAPER_OUT
     cli.check_new_output(prog, out, "output folder", args.overwrite)
+    if args.overwrite:  # the earlier sweep's trials and figures go: none left beside the new
+        for old in [*out.glob("trials/*.csv"), *out.glob("trajectories-*.png")]:
+            old.unlink()
     runs = protocol.find_runs(runs_root) if runs_root.is_dir() else {}
     given: dict[tuple[str, int], dict[int, Path]] = {}
     for run_dir in args.run_dir:

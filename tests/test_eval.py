@@ -150,6 +150,13 @@ def test_paper_sweep_writes_tables_beside_the_papers_numbers(tmp_path, capsys, m
     with pytest.raises(SystemExit):
         eval_py.main(["--paper", "--scenarios", "1", "--tasks", "nav", "--trials", "8"])
     assert "pass --overwrite" in capsys.readouterr().err
+    # --overwrite replaces the whole sweep: no trial file of the earlier one stays beside it.
+    (out / "trials" / "3DDC-D-s1-nav.csv").write_text("an earlier one-seed sweep's trials\n")
+    assert eval_py.main(["--paper", "--scenarios", "1", "--tasks", "nav", "--trials", "8",
+                         "--overwrite", "--no-figure"]) == 0
+    assert sorted(p.name for p in (out / "trials").iterdir()) == [
+        "3DBUG2-s1-nav.csv", "3DDC-D-s1-nav-seed0.csv"]
+    assert not (out / "trajectories-s1-nav.png").exists()  # --no-figure: none, not the old
 
 
 def test_waypoint_verdicts_compare_success_and_waypoints():
