@@ -24,8 +24,8 @@ seed the run trained longest), and writes tables.md (the paper's Tables 1 and 2,
 beside theirs: the mean over the training seeds with a 95 % interval), results.json (the
 cells and every run's figures), trials/*.csv and one trajectory figure per setting to --out
 (default runs/paper; `--out docs/paper` publishes them in the repository). Existing results
-are never replaced without --overwrite (with it, --paper first removes the folder's
-old trials/ and figures). --video also films the first trials of a single
+are never replaced without --overwrite (with it, a finished --paper sweep removes the
+folder's trials/ and figures that it did not write). --video also films the first trials of a single
 evaluation (uavjax.video: MuJoCo's offscreen renderer) to <stem>.mp4 (or .gif).
 
 --scenario random flies random worlds drawn from the held-out world ids (uavjax.envs.worlds:
@@ -459,9 +459,6 @@ def paper(prog: str, args, env_fields: dict) -> int:
                        "with --run-dir)")
     out = args.out or PAPER_OUT
     cli.check_new_output(prog, out, "output folder", args.overwrite)
-    if args.overwrite:  # the earlier sweep's trials and figures go: none left beside the new
-        for old in [*out.glob("trials/*.csv"), *out.glob("trajectories-*.png")]:
-            old.unlink()
     runs = protocol.find_runs(runs_root) if runs_root.is_dir() else {}
     given: dict[tuple[str, int], dict[int, Path]] = {}
     for run_dir in args.run_dir:
@@ -483,6 +480,7 @@ def paper(prog: str, args, env_fields: dict) -> int:
                 print(f"{approach:9s} scenario {scenario}: {d} (checkpoint step "
                       f"{checkpoint.latest_step(d)})")
     results: dict[tuple[int, str, str], protocol.Cell | None] = {}
+    written: set[Path] = set()
     for task in args.tasks:
         for scenario in args.scenarios:
             env = cli.make_env(prog, env_fields | {"scenario": scenario, "task": task})
@@ -506,14 +504,14 @@ def paper(prog: str, args, env_fields: dict) -> int:
                           f"{m['n_timeout']} time-outs ({r.wall_s} s)", flush=True)
                     name = f"{approach}-s{scenario}-{task}" + (
                         "" if r.train_seed is None else f"-seed{r.train_seed}")
-                    protocol.write_trials(r, out / "trials" / f"{name}.csv", env.dt)
+                    written.add(protocol.write_trials(r, out / "trials" / f"{name}.csv", env.dt))
                 r = cell.first
                 seed = "" if r.train_seed is None else f" (seed {r.train_seed})"
                 panels.append((f"{approach}{seed}: {100 * r.metrics['success']:.0f} % success",
                                r.stats))
             if panels and not args.no_figure:
-                plot.plot_trajectories(panels, env.config,
-                                       out / f"trajectories-s{scenario}-{task}.png")
+                written.add(plot.plot_trajectories(
+                    panels, env.config, out / f"trajectories-s{scenario}-{task}.png"))
     cells = [c for c in results.values() if c is not None]
     protocol.write_json([r for c in cells for r in c.results], out / "results.json", cells)
     tables = protocol.markdown_tables(results)
@@ -522,6 +520,9 @@ def paper(prog: str, args, env_fields: dict) -> int:
         f"Evaluation seed {args.seed}, {args.trials} trials per approach and setting, wind "
         f"{'on' if wind else 'off'}; `python eval.py --paper` at commit "
         f"{protocol.commit()}.\n\n" + tables)
+    if args.overwrite:  # the earlier sweep's trials and figures that this one did not replace
+        for old in {*out.glob("trials/*.csv"), *out.glob("trajectories-*.png")} - written:
+            old.unlink()
     print(tables)
     print(f"wrote {out / 'tables.md'}, {out / 'results.json'}, trials/ and figures in {out}")
     return 0

@@ -152,6 +152,9 @@ def test_paper_sweep_writes_tables_beside_the_papers_numbers(tmp_path, capsys, m
     assert "pass --overwrite" in capsys.readouterr().err
     # --overwrite replaces the whole sweep: no trial file of the earlier one stays beside it.
     (out / "trials" / "3DDC-D-s1-nav.csv").write_text("an earlier one-seed sweep's trials\n")
+    with pytest.raises(SystemExit):  # a sweep that fails on its input removes nothing
+        eval_py.main(["--paper", "--run-dir", str(tmp_path), "--overwrite"])  # not a run
+    assert (out / "trials" / "3DDC-D-s1-nav.csv").is_file()
     assert eval_py.main(["--paper", "--scenarios", "1", "--tasks", "nav", "--trials", "8",
                          "--overwrite", "--no-figure"]) == 0
     assert sorted(p.name for p in (out / "trials").iterdir()) == [
