@@ -147,13 +147,15 @@ def test_paper_sweep_writes_tables_beside_the_papers_numbers(tmp_path, capsys, m
     assert (out / "trajectories-s1-nav.png").is_file()
     assert "no run found, skipped" in capsys.readouterr().out
     # A second sweep into the same folder is refused (nothing overwritten) unless asked.
-    with pytest.raises(SystemExit):
+    with pytest.raises(SystemExit) as refused:
         eval_py.main(["--paper", "--scenarios", "1", "--tasks", "nav", "--trials", "8"])
-    assert "pass --overwrite" in capsys.readouterr().err
+    assert refused.value.code == 2 and "pass --overwrite" in capsys.readouterr().err
     # --overwrite replaces the whole sweep: no trial file of the earlier one stays beside it.
     (out / "trials" / "3DDC-D-s1-nav.csv").write_text("an earlier one-seed sweep's trials\n")
-    with pytest.raises(SystemExit):  # a sweep that fails on its input removes nothing
+    with pytest.raises(SystemExit) as refused:  # a sweep refused on its input removes nothing
         eval_py.main(["--paper", "--run-dir", str(tmp_path), "--overwrite"])  # not a run
+    err = capsys.readouterr().err
+    assert refused.value.code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert (out / "trials" / "3DDC-D-s1-nav.csv").is_file()
     assert eval_py.main(["--paper", "--scenarios", "1", "--tasks", "nav", "--trials", "8",
                          "--overwrite", "--no-figure"]) == 0
