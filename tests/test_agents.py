@@ -316,6 +316,28 @@ def test_bfloat16_matmuls_keep_the_parameters_and_the_values():
         np.testing.assert_allclose(act16, act32, atol=0.02)
 
 
+# /proc/cpuinfo excerpts: this project's Intel Xeon (AVX-512-BF16, AMX), an AVX2 AMD EPYC,
+# an Arm Neoverse with and without BF16.
+XEON = "processor\t: 0\nflags\t\t: fpu sse avx2 avx512f avx512_bf16 amx_bf16 amx_tile\n"
+EPYC = "processor\t: 0\nmodel name\t: AMD EPYC\nflags\t\t: fpu sse fma avx avx2\n"
+ARM_BF16 = "processor\t: 0\nFeatures\t: fp asimd sve bf16 i8mm\n"
+ARM = "processor\t: 0\nFeatures\t: fp asimd crc32\n"
+
+
+def test_native_bfloat16_reads_the_cpu_flags():
+    from uavjax.agents.networks import bfloat16_warning, native_bfloat16
+
+    assert [native_bfloat16(t) for t in (XEON, EPYC, ARM_BF16, ARM, "", "model name: x")
+            ] == [True, False, True, False, None, None]
+    warning = bfloat16_warning("bfloat16", "cpu", EPYC)
+    assert "no native bfloat16" in warning and "\n" not in warning
+    # Only bfloat16 on a CPU that is known to lack it warns.
+    assert bfloat16_warning("bfloat16", "cpu", XEON) is None
+    assert bfloat16_warning("bfloat16", "cpu", "") is None
+    assert bfloat16_warning("bfloat16", "gpu", EPYC) is None
+    assert bfloat16_warning("float32", "cpu", EPYC) is None
+
+
 @pytest.mark.parametrize("kw, message", [
     (dict(algo="ppo"), "unknown algorithm"),
     (dict(matmul_dtype="float16"), "unknown matmul dtype"),

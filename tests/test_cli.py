@@ -259,6 +259,26 @@ def test_a_stopped_sweep_says_to_run_the_sweep_again(tmp_path, capsys, monkeypat
         f"--run-dir '{tmp_path / 'my sweep'}' --no-progress")
 
 
+@pytest.mark.parametrize("dtype, native, warns", [
+    ("bfloat16", False, True), ("bfloat16", True, False), ("float32", False, False)])
+def test_train_warns_of_bfloat16_on_a_cpu_without_it(dtype, native, warns, tmp_path, capsys,
+                                                      monkeypatch):
+    from uavjax import training
+    from uavjax.agents import networks
+
+    monkeypatch.setattr(networks, "native_bfloat16", lambda cpuinfo=None: native)
+    monkeypatch.setattr(training, "train", lambda *a, **kw: {
+        "step": 0, "eval_success": 0.0, "eval_collision": 0.0, "eval_timeout": 1.0})
+    assert train_py.main(["--algo", "sac", "--matmul-dtype", dtype, "--run-dir",
+                          str(tmp_path / "run"), "--no-progress"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    if warns:  # one line, before training starts
+        assert len(err) == 1 and err[0].startswith(
+            "train.py: warning: this CPU has no native bfloat16 arithmetic")
+    else:
+        assert err == []
+
+
 def test_init_from_takes_the_sources_algorithm_and_widths(tmp_path, capsys, monkeypatch):
     import dataclasses
 

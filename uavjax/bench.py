@@ -22,7 +22,8 @@ operands, float32 results).
 
 `matmul` times the three kinds of matmul at an update's shape and a large one: float32,
 bfloat16 operands with a float32 result (`--matmul-dtype bfloat16`) and bfloat16 with a
-bfloat16 result, with each one's error against float64: whether bfloat16 pays on this CPU.
+bfloat16 result, with each one's error against float64, and whether the CPU lists native bfloat16
+arithmetic (`networks.native_bfloat16`): whether bfloat16 pays on this CPU.
 
 `policy` times one step of the deterministic policy per approach: the jitted JAX policy
 (`load_policy`) against its ONNX export in onnxruntime (python -m uavjax.export), at
@@ -366,7 +367,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.what == "learner":
         return _print_learner(args)
     if args.what == "matmul":
-        print(f"uavjax matmul benchmark: GFLOP/s of (rows x 512) @ (512 x 512); {_machine()}")
+        from uavjax.agents.networks import native_bfloat16
+
+        native = {True: "yes", False: "no", None: "unknown"}[native_bfloat16()]
+        print(f"uavjax matmul benchmark: GFLOP/s of (rows x 512) @ (512 x 512); {_machine()}; "
+              f"native bfloat16 arithmetic: {native}")
         for row in bench_matmul(args.rows, args.repeats):
             rates = ", ".join(f"{row[f'gflops_{n}']:.0f} at {n} rows" for n in args.rows)
             print(f"{row['kind']:>20}: {rates}; error {row['rel_error']:.1e}", flush=True)

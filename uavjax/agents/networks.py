@@ -60,6 +60,40 @@ def _mixed_bwd(res, g):
 
 mixed_matmul.defvjp(_mixed_fwd, _mixed_bwd)
 
+# CPU flags (Linux /proc/cpuinfo) of native bfloat16 arithmetic: x86's AVX-512-BF16 and
+# AMX-BF16, Arm's BF16 extension.
+_BF16_FLAGS = {"avx512_bf16", "amx_bf16", "bf16"}
+
+
+def native_bfloat16(cpuinfo: str | None = None) -> bool | None:
+    """Whether this CPU does bfloat16 arithmetic natively (the flags of `_BF16_FLAGS` in
+    `cpuinfo`, default /proc/cpuinfo); None where that cannot be read (not Linux). Without
+    it XLA converts bfloat16 operands in software, and `matmul_dtype="bfloat16"` trains
+    slower than float32 (BENCHMARKS.md, "bfloat16 operands")."""
+    if cpuinfo is None:
+        try:
+            with open("/proc/cpuinfo") as f:
+                cpuinfo = f.read()
+        except OSError:
+            return None
+    flags = set()
+    for line in cpuinfo.splitlines():
+        key, _, value = line.partition(":")
+        if key.strip().lower() in ("flags", "features"):
+            flags |= set(value.split())
+    return bool(flags & _BF16_FLAGS) if flags else None
+
+
+def bfloat16_warning(matmul_dtype: str, platform: str, cpuinfo: str | None = None
+                     ) -> str | None:
+    """A one-line warning when bfloat16 matmuls are asked of a CPU without native bfloat16
+    arithmetic (`native_bfloat16`), else None."""
+    if matmul_dtype != "bfloat16" or platform != "cpu" or native_bfloat16(cpuinfo) is not False:
+        return None
+    return ("this CPU has no native bfloat16 arithmetic (AVX-512-BF16, AMX or Arm BF16): "
+            "--matmul-dtype bfloat16 is likely slower here than float32 (3DDC-D and 3DDC-S "
+            "trained 1.3 times slower on an AVX2 AMD EPYC; BENCHMARKS.md)")
+
 
 def _mixed_dot_general(lhs, rhs, dimension_numbers, precision=None,
                        preferred_element_type=None):
