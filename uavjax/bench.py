@@ -22,8 +22,8 @@ operands, float32 results).
 
 `matmul` times the three kinds of matmul at an update's shape and a large one: float32,
 bfloat16 operands with a float32 result (`--matmul-dtype bfloat16`) and bfloat16 with a
-bfloat16 result, with each one's error against float64, and whether the CPU lists native bfloat16
-arithmetic (`networks.native_bfloat16`): whether bfloat16 pays on this CPU.
+bfloat16 result, with each one's error against float64, and whether the CPU lists native
+bfloat16 arithmetic (`networks.native_bfloat16`): whether bfloat16 pays on this CPU.
 
 `policy` times one step of the deterministic policy per approach: the jitted JAX policy
 (`load_policy`) against its ONNX export in onnxruntime (python -m uavjax.export), at

@@ -68,8 +68,8 @@ _BF16_FLAGS = {"avx512_bf16", "amx_bf16", "bf16"}
 def native_bfloat16(cpuinfo: str | None = None) -> bool | None:
     """Whether this CPU does bfloat16 arithmetic natively (the flags of `_BF16_FLAGS` in
     `cpuinfo`, default /proc/cpuinfo); None where that cannot be read (not Linux). Without
-    it XLA converts bfloat16 operands in software, and `matmul_dtype="bfloat16"` trains
-    slower than float32 (BENCHMARKS.md, "bfloat16 operands")."""
+    it, bfloat16 matmuls ran no faster than float32 ones and `matmul_dtype="bfloat16"`
+    trained slower (BENCHMARKS.md, "An AVX2 AMD EPYC without native bfloat16")."""
     if cpuinfo is None:
         try:
             with open("/proc/cpuinfo") as f:
