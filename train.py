@@ -149,6 +149,7 @@ def _train(prog: str, config, run_dir: Path, seeds: list[int] | None, resume: bo
     import jax
 
     from uavjax import checkpoint, training
+    from uavjax.agents.networks import bfloat16_warning
 
     absl.logging.set_verbosity(absl.logging.ERROR)  # orbax's warnings are not one-liners
     cli.enable_compilation_cache()
@@ -159,8 +160,6 @@ def _train(prog: str, config, run_dir: Path, seeds: list[int] | None, resume: bo
           f"{'wind' if env.wind else 'no wind'}, {config.num_envs} envs, "
           f"{config.total_steps:,} steps, {who}"
           f"{f', split over {split} devices' if split > 1 else ''} -> {run_dir}", flush=True)
-    from uavjax.agents.networks import bfloat16_warning
-
     warning = bfloat16_warning(config.matmul_dtype, jax.devices()[0].platform)
     if warning:
         print(f"{prog}: warning: {warning}", file=sys.stderr, flush=True)
