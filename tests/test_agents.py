@@ -368,3 +368,18 @@ def test_config_defaults_follow_the_paper():
     sac = make_agent(TrainConfig(algo="sac").resolve(), ENV)
     assert sac.critic.heads == 2 and sac.critic.hidden == (512, 512) and sac.actor.out == 6
     assert dataclasses.asdict(TrainConfig.from_json(td3.to_json())) == dataclasses.asdict(td3)
+
+
+@pytest.mark.parametrize("algo, net, tau", [
+    ("sac", "lstm", 0.02), ("sac", "mlp", 0.005), ("td3", "lstm", 0.005),
+    ("td3", "mlp", 0.005), ("ddpg", "mlp", 0.005),
+])
+def test_target_step_size_defaults_by_approach(algo, net, tau):
+    """tau: 0.02 for 3DDC-S (measured faster), 0.005 elsewhere; a given tau is kept, and a
+    resolved config keeps its tau through its JSON (old runs' 0.005 resumes as 0.005)."""
+    cfg = TrainConfig(algo=algo, net=net).resolve()
+    assert cfg.tau == tau
+    assert TrainConfig(algo=algo, net=net, tau=0.1).resolve().tau == 0.1
+    assert TrainConfig.from_json(cfg.to_json()).resolve().tau == tau
+    with pytest.raises(ValueError, match="tau must be in"):
+        TrainConfig(algo=algo, net=net, tau=0.0).resolve()

@@ -74,7 +74,10 @@ class TrainConfig:
     actor_lr: float = _f(3e-4, "Adam learning rate of the actor")
     critic_lr: float = _f(3e-4, "Adam learning rate of the critic")
     gamma: float = _f(0.99, "discount")
-    tau: float = _f(0.005, "target network step size (optax.incremental_update)")
+    tau: float | None = _f(None, "target network step size (optax.incremental_update); "
+                           "default 0.02 for sac with the lstm actor (3DDC-S: 504 k transitions "
+                           "to 90 % against 705 k at 0.005, 3 seeds), else 0.005 (td3 at "
+                           "0.02 measured slower)")
     policy_delay: int = _f(2, "td3: critic updates per actor and target update")
     policy_noise: float = _f(0.2, "td3: target policy smoothing noise std")
     noise_clip: float = _f(0.5, "td3: target policy smoothing clip")
@@ -125,7 +128,10 @@ class TrainConfig:
             burn_in = 4 if net == "lstm" and seq_len > 1 else 0
         if not isinstance(self.env, EnvConfig):
             raise ValueError(f"env must be an EnvConfig, got {type(self.env).__name__}")
-        cfg = dataclasses.replace(self, net=net, seq_len=seq_len, burn_in=burn_in)
+        tau = self.tau
+        if tau is None:  # RESULTS.md, "A faster target critic for 3DDC-S"
+            tau = 0.02 if self.algo == "sac" and net == "lstm" else 0.005
+        cfg = dataclasses.replace(self, net=net, seq_len=seq_len, burn_in=burn_in, tau=tau)
         cfg._validate()
         return cfg
 
