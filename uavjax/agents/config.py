@@ -128,9 +128,9 @@ class TrainConfig:
             burn_in = 4 if net == "lstm" and seq_len > 1 else 0
         if not isinstance(self.env, EnvConfig):
             raise ValueError(f"env must be an EnvConfig, got {type(self.env).__name__}")
-        tau = self.tau
-        if tau is None:  # RESULTS.md, "A faster target critic for 3DDC-S"
-            tau = 0.02 if self.algo == "sac" and net == "lstm" else 0.005
+        # RESULTS.md, "A faster target critic for 3DDC-S"
+        tau = self.tau if self.tau is not None else (
+            0.02 if self.algo == "sac" and net == "lstm" else 0.005)
         cfg = dataclasses.replace(self, net=net, seq_len=seq_len, burn_in=burn_in, tau=tau)
         cfg._validate()
         return cfg
