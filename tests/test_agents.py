@@ -228,6 +228,46 @@ def test_updates_stay_finite_and_fit_the_critic(algo, net, dtype):
         assert float(m["alpha"][-1]) != pytest.approx(cfg.init_alpha)
 
 
+@pytest.mark.parametrize("layer_norm", [False, True])
+def test_td3_actor_loss_computes_q1_alone(layer_norm):
+    """TD3's actor loss asks the critic for its first head only: the same Q1 as from both
+    heads (layer for layer the same parameters), the same actor gradients, and about half
+    the FLOPs of the actor step (the second head's 2 x 512 MLP is not computed)."""
+    agent = agent_for("td3", "lstm", critic_layer_norm=layer_norm)
+    cfg = agent.config
+    params, opt = jax.jit(agent.init)(jax.random.PRNGKey(0))
+    nseq = cfg.batch_size // cfg.seq_len
+    seq = sequences(jax.random.PRNGKey(3), nseq, cfg.sample_length)
+    obs, action = seq.obs[:, 0], seq.action[:, 0]
+    both = agent.critic.apply(params.critic, obs, action)
+    q1 = agent.critic.apply(params.critic, obs, action, first=1)
+    assert both.shape == (nseq, 2) and q1.shape == (nseq, 1)
+    np.testing.assert_allclose(q1[:, 0], both[:, 0], rtol=1e-6)
+
+    def both_heads_loss(actor_params):  # what the actor loss was before
+        out, _ = agent._unroll(actor_params, seq)
+        q = agent.critic.apply(params.critic, agent._train_steps(seq).obs,
+                               jnp.tanh(out[:, :cfg.seq_len]))[..., 0]
+        return -jnp.mean(q)
+
+    key = jax.random.PRNGKey(4)
+    loss, grads = jax.jit(jax.value_and_grad(
+        lambda a: agent._actor_loss(a, params, seq, key)[0]))(params.actor)
+    ref_loss, ref_grads = jax.jit(jax.value_and_grad(both_heads_loss))(params.actor)
+    np.testing.assert_allclose(loss, ref_loss, rtol=1e-6)
+    for g, r in zip(jax.tree.leaves(grads), jax.tree.leaves(ref_grads)):
+        np.testing.assert_allclose(g, r, rtol=1e-5, atol=1e-7)
+
+    def flops(fn, *args):
+        cost = jax.jit(fn).lower(*args).compile().cost_analysis()
+        return float((cost[0] if isinstance(cost, list) else cost)["flops"])
+
+    actor_grad = lambda f: jax.grad(f)  # noqa: E731
+    new = flops(actor_grad(lambda a: agent._actor_loss(a, params, seq, key)[0]), params.actor)
+    old = flops(actor_grad(both_heads_loss), params.actor)
+    assert new < 0.7 * old
+
+
 def test_critic_layer_norm_by_hand():
     """`critic_layer_norm`: each hidden layer is Dense -> LayerNorm -> ReLU, against numpy."""
     agent = agent_for("td3", "lstm", critic_layer_norm=True)

@@ -228,8 +228,7 @@ def update_flops(algo: str, net: str) -> float:
         cost = jax.jit(fn).lower(params, opt, seq, key).compile().cost_analysis()
         return float((cost[0] if isinstance(cost, list) else cost)["flops"])
 
-    delay = cfg.policy_delay if algo == "td3" else 1
-    return flops(agent.critic_step) + flops(agent.actor_step) / delay
+    return flops(agent.critic_step) + flops(agent.actor_step) / agent.policy_delay
 
 
 def bench_seeds(approach: str, seeds: list[int], chunks: int,

@@ -1,7 +1,8 @@
 """TD3, SAC and DDPG updates over replayed sequences (docs/design.md, "Learners").
 
 - td3: twin critics, clipped double-Q target, target policy smoothing, actor and target
-  updates every `policy_delay` critic updates, deterministic tanh actor.
+  updates every `policy_delay` critic updates, deterministic tanh actor trained on Q1
+  (only the first critic head is computed for its loss).
 - sac: twin critics, tanh-Gaussian actor (brax's `NormalTanhDistribution`), automatic
   entropy temperature towards `target_entropy`, target critic only.
 - ddpg: one critic, target actor and critic, deterministic tanh actor.
@@ -134,10 +135,14 @@ class Agent:
         return params, opt, {**metrics, "actor_loss": actor_loss,
                              "alpha": jnp.exp(params.log_alpha)}
 
+    @property
+    def policy_delay(self) -> int:
+        """Critic updates per actor and target update (TD3's delay; 1 for SAC and DDPG)."""
+        return self.config.policy_delay if self.config.algo == "td3" else 1
+
     def actor_due(self, step: jnp.ndarray) -> jnp.ndarray:
         """Whether critic update number `step` is followed by an actor and target update."""
-        delay = self.config.policy_delay if self.config.algo == "td3" else 1
-        return step % delay == 0
+        return step % self.policy_delay == 0
 
     def critic_step(self, params: AgentParams, opt: AgentOptState, seq: Transition,
                     key: jax.Array):
@@ -223,7 +228,7 @@ class Agent:
                         axis=-1)
             alpha = jnp.exp(jax.lax.stop_gradient(params.log_alpha))
             return jnp.mean(alpha * log_prob - q), jax.lax.stop_gradient(log_prob)
-        q = self.critic.apply(params.critic, train.obs, jnp.tanh(out))[..., 0]
+        q = self.critic.apply(params.critic, train.obs, jnp.tanh(out), first=1)[..., 0]
         return -jnp.mean(q), jnp.zeros(())
 
 

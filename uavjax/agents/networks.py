@@ -160,10 +160,13 @@ class Critic(nn.Module):
     matmul_dtype: str = "float32"  # of the hidden layers
 
     @nn.compact
-    def __call__(self, obs: jnp.ndarray, action: jnp.ndarray) -> jnp.ndarray:
+    def __call__(self, obs: jnp.ndarray, action: jnp.ndarray, first: int | None = None
+                 ) -> jnp.ndarray:
+        """Q values (..., heads); of the first `first` heads only where given (TD3's actor
+        loss needs Q1 alone: the other head is then not computed at all)."""
         x = jnp.concatenate([obs * jnp.asarray(self.scale, obs.dtype), action], axis=-1)
         qs = [nn.Dense(1)(_mlp(x, self.hidden, self.layer_norm, self.matmul_dtype))[..., 0]
-              for _ in range(self.heads)]
+              for _ in range(self.heads if first is None else first)]
         return jnp.stack(qs, axis=-1)
 
 
