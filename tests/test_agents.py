@@ -262,10 +262,8 @@ def test_td3_actor_loss_computes_q1_alone(layer_norm):
         cost = jax.jit(fn).lower(*args).compile().cost_analysis()
         return float((cost[0] if isinstance(cost, list) else cost)["flops"])
 
-    actor_grad = lambda f: jax.grad(f)  # noqa: E731
-    new = flops(actor_grad(lambda a: agent._actor_loss(a, params, seq, key)[0]), params.actor)
-    old = flops(actor_grad(both_heads_loss), params.actor)
-    assert new < 0.7 * old
+    new = flops(jax.grad(lambda a: agent._actor_loss(a, params, seq, key)[0]), params.actor)
+    assert new < 0.7 * flops(jax.grad(both_heads_loss), params.actor)
 
 
 def test_critic_layer_norm_by_hand():
