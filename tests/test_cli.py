@@ -115,10 +115,30 @@ def test_single_eval_never_replaces_its_files_without_overwrite(tmp_path, capsys
     (bench.main, ["env", "--num-envs", "-4"], "expected a positive integer"),
     (bench.main, ["fly"], "invalid choice: 'fly'"),
     (bench.main, ["learner", "--matmul-dtype", "fp8"], "invalid choice: 'fp8'"),
+    (bench.main, ["compare", "--b", "--algo xyz"], "invalid choice: 'xyz'"),
+    (bench.main, ["compare", "--b", "--batch-size 100"], "must be a multiple of seq_len"),
+    (bench.main, ["compare", "--a", "--tau '0.1", "--b", ""], "cannot read the options"),
     (plot.main, ["no/such/run"], "no episodes.csv in no/such/run"),
 ])
 def test_bench_and_plot_bad_input(main, args, message, capsys):
     assert message in one_line_exit_2(main, args, capsys)
+
+
+def test_bench_compare_reads_train_options_and_alternates_two_trainers():
+    """`bench compare`'s options are train.py's (learning from the first step), and the two
+    chunks are timed in turn: one median per config, B / A their ratio."""
+    import dataclasses
+
+    from stub_env import TINY, StubEnv
+
+    cfg = bench.compare_config("bench", "--algo sac --tau 0.05 --batch-size 64")
+    assert (cfg.algo, cfg.tau, cfg.batch_size, cfg.learning_starts) == ("sac", 0.05, 64, 0)
+    configs = {"A": dataclasses.replace(TINY, learning_starts=0).resolve(),
+               "B": dataclasses.replace(TINY, learning_starts=0, num_envs=16).resolve()}
+    row = bench.bench_compare(configs, seeds=2, chunks=3, env=StubEnv(TINY.env))
+    assert row["rounds"] == 3 and 0 <= row["rounds_faster"] <= 3
+    assert row["transitions_per_s_A"] > 0 and row["transitions_per_s_B"] > 0
+    assert row["ratio"] == row["transitions_per_s_B"] / row["transitions_per_s_A"]
 
 
 def test_every_config_field_is_an_option_with_its_help_and_default(capsys):

@@ -1,4 +1,4 @@
-"""Benchmarks: `python -m uavjax.bench env|learner|seeds|devices|matmul|policy [...]`.
+"""Benchmarks: `python -m uavjax.bench env|learner|seeds|devices|matmul|compare|policy [...]`.
 
 `env` times the batched environment (vmap + time limit + auto-reset, lidar and wind on,
 random actions) and splits one control step into its parts: the `mjx.step` physics alone,
@@ -24,6 +24,11 @@ operands, float32 results).
 bfloat16 operands with a float32 result (`--matmul-dtype bfloat16`) and bfloat16 with a
 bfloat16 result, with each one's error against float64, and whether the CPU lists native
 bfloat16 arithmetic (`networks.native_bfloat16`): whether bfloat16 pays on this CPU.
+
+`compare` times the training chunks of two configs given as train.py options (A, B), both
+compiled in one process and run chunk by chunk alternately (ABAB..., then BABA...), and
+prints each one's median rate and B / A: on a VM whose speed drifts by ±20 % within
+minutes, the way to see a 10 % difference that separate runs cannot.
 
 `policy` times one step of the deterministic policy per approach: the jitted JAX policy
 (`load_policy`) against its ONNX export in onnxruntime (python -m uavjax.export), at
@@ -250,6 +255,60 @@ def bench_seeds(approach: str, seeds: list[int], chunks: int,
     return rows
 
 
+def bench_compare(configs: dict, seeds: int, chunks: int, env=None) -> dict:
+    """Median seconds per training chunk of each resolved TrainConfig of `configs` ({name:
+    config}, two of them), `seeds` seeds each, both compiled first and then run one chunk
+    each in turn, the order reversed every round; each one's transitions/s, the second's
+    rate over the first's and in how many rounds the second was faster."""
+    import statistics
+
+    import jax
+
+    from uavjax import training
+
+    (a, cfg_a), (b, cfg_b) = configs.items()
+    states, trainers, times = {}, {}, {a: [], b: []}
+    for name, cfg in configs.items():
+        trainers[name] = training.make_trainer(cfg, env)
+        ts = trainers[name].init(list(range(seeds)))
+        for _ in range(2):  # compile, then fill the buffer past one sequence
+            ts, _ = trainers[name].chunk(ts)
+        states[name] = jax.block_until_ready(ts)
+    for i in range(chunks):
+        for name in (a, b) if i % 2 == 0 else (b, a):
+            start = time.perf_counter()
+            states[name], _ = trainers[name].chunk(states[name])
+            jax.block_until_ready(states[name])
+            times[name].append(time.perf_counter() - start)
+    rate = {name: seeds * cfg.steps_per_chunk / statistics.median(times[name])
+            for name, cfg in configs.items()}
+    return {f"transitions_per_s_{a}": rate[a], f"transitions_per_s_{b}": rate[b],
+            "ratio": rate[b] / rate[a],
+            "rounds_faster": sum(tb / configs[b].steps_per_chunk < ta / configs[a].steps_per_chunk
+                                 for ta, tb in zip(times[a], times[b])),
+            "rounds": chunks}
+
+
+def compare_config(prog: str, options: str):
+    """The resolved TrainConfig of train.py options in one string ("--algo sac --tau 0.05"),
+    learning from the first transition; one-line exit 2 on a bad option or value."""
+    import shlex
+
+    from uavjax.agents.config import TrainConfig
+
+    parser = cli.Parser(prog=f"{prog} compare")
+    names = cli.add_config_arguments(parser, TrainConfig)
+    try:
+        words = shlex.split(options)
+    except ValueError as e:  # an unclosed quote
+        cli.fail(prog, f"cannot read the options {options!r}: {e}")
+    given = cli.given_options(parser.parse_args(words), names)
+    try:
+        return cli.build_config(TrainConfig, {"learning_starts": 0} | given).resolve()
+    except ValueError as e:
+        cli.fail(prog, str(e))
+
+
 def bench_devices(approach: str, seeds: int, num_envs: int, chunks: int) -> list[dict]:
     """Transitions/s of the training chunk on one device and split over all of them."""
     import jax
@@ -336,6 +395,16 @@ def main(argv: list[str] | None = None) -> int:
     matmul_p = sub.add_parser("matmul", help="float32 against bfloat16 matmuls")
     matmul_p.add_argument("--rows", type=cli.positive_int, nargs="+", default=[256, 2048])
     matmul_p.add_argument("--repeats", type=cli.positive_int, default=30)
+    compare_p = sub.add_parser("compare", help="two training configs, alternated in one "
+                               "process")
+    compare_p.add_argument("--a", default="", help="train.py options of A in one string "
+                           "(default: none, the defaults)")
+    compare_p.add_argument("--b", required=True, help="train.py options of B in one string, "
+                           "e.g. \"--batch-size 512 --updates-per-step 2\"")
+    compare_p.add_argument("--seeds", type=cli.positive_int, default=3,
+                           help="seeds on the seed axis of each")
+    compare_p.add_argument("--chunks", type=cli.positive_int, default=12,
+                           help="timed chunks of each, alternated")
     policy_p = sub.add_parser("policy", help="policy step latency: JAX against ONNX")
     policy_p.add_argument("--approach", nargs="+", default=sorted(APPROACHES),
                           choices=sorted(APPROACHES))
@@ -365,6 +434,17 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.what == "learner":
         return _print_learner(args)
+    if args.what == "compare":
+        configs = {"A": compare_config(parser.prog, args.a),
+                   "B": compare_config(parser.prog, args.b)}
+        print(f"uavjax compare benchmark: A = [{args.a}], B = [{args.b}] (train.py options, "
+              f"learning from the first step), {args.seeds} seeds each; {_machine()}")
+        row = bench_compare(configs, args.seeds, args.chunks)
+        print(f"A {row['transitions_per_s_A']:,.0f} transitions/s, B "
+              f"{row['transitions_per_s_B']:,.0f} (medians of {args.chunks} chunks); B / A "
+              f"{row['ratio']:.3f}, B faster in {row['rounds_faster']} of {row['rounds']} "
+              f"rounds", flush=True)
+        return 0
     if args.what == "matmul":
         from uavjax.agents.networks import native_bfloat16
 
