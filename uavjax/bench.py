@@ -256,17 +256,17 @@ def bench_seeds(approach: str, seeds: list[int], chunks: int,
 
 
 def bench_compare(configs: dict, seeds: int, chunks: int, env=None) -> dict:
-    """Median seconds per training chunk of each resolved TrainConfig of `configs` ({name:
-    config}, two of them), `seeds` seeds each, both compiled first and then run one chunk
-    each in turn, the order reversed every round; each one's transitions/s, the second's
-    rate over the first's and in how many rounds the second was faster."""
+    """The training chunks of two resolved TrainConfigs (`configs`: {name: config}), `seeds`
+    seeds each, both compiled first and then run one chunk each in turn, the order reversed
+    every round: each one's transitions/s (of its median chunk), the second's rate over the
+    first's, and in how many rounds the second ran more transitions per second."""
     import statistics
 
     import jax
 
     from uavjax import training
 
-    (a, cfg_a), (b, cfg_b) = configs.items()
+    a, b = configs
     states, trainers, times = {}, {}, {a: [], b: []}
     for name, cfg in configs.items():
         trainers[name] = training.make_trainer(cfg, env)
@@ -280,12 +280,12 @@ def bench_compare(configs: dict, seeds: int, chunks: int, env=None) -> dict:
             states[name], _ = trainers[name].chunk(states[name])
             jax.block_until_ready(states[name])
             times[name].append(time.perf_counter() - start)
-    rate = {name: seeds * cfg.steps_per_chunk / statistics.median(times[name])
-            for name, cfg in configs.items()}
+    per_s = {name: [seeds * cfg.steps_per_chunk / t for t in times[name]]
+             for name, cfg in configs.items()}
+    rate = {name: statistics.median(r) for name, r in per_s.items()}
     return {f"transitions_per_s_{a}": rate[a], f"transitions_per_s_{b}": rate[b],
             "ratio": rate[b] / rate[a],
-            "rounds_faster": sum(tb / configs[b].steps_per_chunk < ta / configs[a].steps_per_chunk
-                                 for ta, tb in zip(times[a], times[b])),
+            "rounds_faster": sum(rb > ra for ra, rb in zip(per_s[a], per_s[b])),
             "rounds": chunks}
 
 
