@@ -12,6 +12,7 @@ import uavjax.envs as envs
 from uavjax.agents.config import TrainConfig
 from uavjax.agents.learner import make_agent, nstep_targets
 from uavjax.agents.replay import Transition, make_buffer, unroll
+from uavjax.bench import xla_flops
 from uavjax.envs import observation
 
 ENV = envs.make_config(scenario=1, wind=False)
@@ -258,12 +259,9 @@ def test_td3_actor_loss_computes_q1_alone(layer_norm):
     for g, r in zip(jax.tree.leaves(grads), jax.tree.leaves(ref_grads)):
         np.testing.assert_allclose(g, r, rtol=1e-5, atol=1e-7)
 
-    def flops(fn, *args):
-        cost = jax.jit(fn).lower(*args).compile().cost_analysis()
-        return float((cost[0] if isinstance(cost, list) else cost)["flops"])
-
-    new = flops(jax.grad(lambda a: agent._actor_loss(a, params, seq, key)[0]), params.actor)
-    assert new < 0.7 * flops(jax.grad(both_heads_loss), params.actor)
+    new = xla_flops(jax.grad(lambda a: agent._actor_loss(a, params, seq, key)[0]),
+                    params.actor)
+    assert new < 0.7 * xla_flops(jax.grad(both_heads_loss), params.actor)
 
 
 def test_critic_layer_norm_by_hand():

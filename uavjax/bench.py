@@ -68,15 +68,23 @@ def _latency(fn: Callable, repeats: int) -> float:
     return (time.perf_counter() - start) / repeats
 
 
-def _chunk_seconds(trainer, seeds: list[int], chunks: int) -> float:
-    """Seconds per training chunk of `trainer` with these seeds on the seed axis, after two
-    warm-up chunks (compile, then fill the buffer past one sequence)."""
+def _warm_state(trainer, seeds: list[int]):
+    """A training state of these seeds after two warm-up chunks (compile, then fill the
+    buffer past one sequence), waited for."""
     import jax
 
     ts = trainer.init(seeds)
     for _ in range(2):
         ts, _ = trainer.chunk(ts)
-    jax.block_until_ready(ts)
+    return jax.block_until_ready(ts)
+
+
+def _chunk_seconds(trainer, seeds: list[int], chunks: int) -> float:
+    """Seconds per training chunk of `trainer` with these seeds on the seed axis, after two
+    warm-up chunks (`_warm_state`)."""
+    import jax
+
+    ts = _warm_state(trainer, seeds)
     start = time.perf_counter()
     for _ in range(chunks):
         ts, _ = trainer.chunk(ts)
@@ -227,13 +235,17 @@ def update_flops(algo: str, net: str) -> float:
     seq = Transition(obs=z(agent.obs_size), action=z(3), reward=z(), terminal=z(),
                      next_obs=z(agent.obs_size), first=z(),
                      carry=agent.initial_carry((b, t)))
-    key = jax.random.PRNGKey(1)
+    args = (params, opt, seq, jax.random.PRNGKey(1))
+    return (xla_flops(agent.critic_step, *args)
+            + xla_flops(agent.actor_step, *args) / agent.policy_delay)
 
-    def flops(fn):
-        cost = jax.jit(fn).lower(params, opt, seq, key).compile().cost_analysis()
-        return float((cost[0] if isinstance(cost, list) else cost)["flops"])
 
-    return flops(agent.critic_step) + flops(agent.actor_step) / agent.policy_delay
+def xla_flops(fn: Callable, *args) -> float:
+    """FLOPs of `fn(*args)` jitted, in XLA's cost analysis of the compiled program."""
+    import jax
+
+    cost = jax.jit(fn).lower(*args).compile().cost_analysis()
+    return float((cost[0] if isinstance(cost, list) else cost)["flops"])
 
 
 def bench_seeds(approach: str, seeds: list[int], chunks: int,
@@ -270,10 +282,7 @@ def bench_compare(configs: dict, seeds: int, chunks: int, env=None) -> dict:
     states, trainers, times = {}, {}, {a: [], b: []}
     for name, cfg in configs.items():
         trainers[name] = training.make_trainer(cfg, env)
-        ts = trainers[name].init(list(range(seeds)))
-        for _ in range(2):  # compile, then fill the buffer past one sequence
-            ts, _ = trainers[name].chunk(ts)
-        states[name] = jax.block_until_ready(ts)
+        states[name] = _warm_state(trainers[name], list(range(seeds)))
     for i in range(chunks):
         for name in (a, b) if i % 2 == 0 else (b, a):
             start = time.perf_counter()
