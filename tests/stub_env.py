@@ -46,6 +46,9 @@ class StubEnv(Env):
     def position(self, pipeline_state: jnp.ndarray) -> jnp.ndarray:
         return pipeline_state
 
+    def pose(self, pipeline_state: jnp.ndarray) -> jnp.ndarray:
+        return jnp.concatenate([pipeline_state, jnp.zeros(1)])  # the point drone faces +x
+
     def reset(self, rng: jax.Array) -> State:
         rng, key = jax.random.split(rng)
         start = jnp.asarray(self.config.start, jnp.float32)

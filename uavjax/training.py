@@ -35,6 +35,7 @@ from tqdm import tqdm
 
 import uavjax.envs as envs
 from uavjax import checkpoint, evaluation, sharding
+from uavjax.agents import her
 from uavjax.agents.config import TrainConfig
 from uavjax.agents.learner import Agent, AgentOptState, AgentParams, make_agent
 from uavjax.agents.networks import Carry, reset_carry
@@ -84,9 +85,10 @@ class Trainer:
 
     def __post_init__(self):
         cfg = self.config
-        self.train_env = envs.wrap_for_training(self.env)
+        self.her = cfg.her_ratio > 0
+        self.train_env = envs.wrap_for_training(self.env, keep_pose=self.her)
         self.buffer = make_buffer(cfg.num_envs, cfg.buffer_size, cfg.batch_size // cfg.seq_len,
-                                  cfg.sample_length)
+                                  cfg.buffer_length)
         self.chunk = jax.jit(self._chunk, donate_argnums=0)
         self._init_jit = jax.jit(self._init)
         # The periodic evaluation of every seed's actor on its own episode set.
@@ -128,7 +130,8 @@ class Trainer:
         obs0 = env_state.obs[0, 0]
         example = Transition(obs=obs0, action=jnp.zeros(3), reward=jnp.zeros(()),
                              terminal=jnp.zeros(()), next_obs=obs0, first=jnp.zeros(()),
-                             carry=self.agent.initial_carry())
+                             carry=self.agent.initial_carry(),
+                             pose=jnp.zeros(8) if self.her else None)
         buffer = jax.vmap(lambda _: self.buffer.init(example))(jnp.arange(seeds))
         zeros = jnp.zeros((seeds,), jnp.int32)
         ts = TrainingState(params=params, opt=opt, env_state=env_state, carry=carry,
@@ -175,10 +178,15 @@ class Trainer:
         action = jnp.where(warmup, uniform, action)
         state = self._env(self.train_env.step, ts.env_state, action)
         done = state.done
+        pose = None
+        if self.her:  # the pose at obs (before the step) and at next_obs (before a reset)
+            pose = jnp.concatenate([self._env(jax.vmap(self.env.pose),
+                                              ts.env_state.pipeline_state),
+                                    state.info["final_pose"]], axis=-1)
         transition = Transition(
             obs=ts.env_state.obs, action=action, reward=state.reward,
             terminal=done * (1.0 - state.info["truncation"]),
-            next_obs=state.info["final_obs"], first=ts.first, carry=ts.carry)
+            next_obs=state.info["final_obs"], first=ts.first, carry=ts.carry, pose=pose)
         buffer = jax.vmap(self.buffer.add)(ts.buffer,
                                            jax.tree.map(lambda x: x[:, :, None], transition))
         ep_return = ts.ep_return + state.reward
@@ -203,7 +211,7 @@ class Trainer:
             params, opt, updates = carry
             k_sample, k_critic, k_actor = jnp.moveaxis(
                 jax.vmap(lambda k: jax.random.split(k, 3))(k), 1, 0)
-            seq = jax.vmap(self.buffer.sample)(buffer, k_sample).experience
+            seq = jax.vmap(self._sample)(buffer, k_sample)
             params, opt, m = jax.vmap(agent.critic_step)(params, opt, seq, k_critic)
             (params, opt), actor_loss = jax.lax.cond(
                 agent.actor_due(updates[0]),
@@ -216,6 +224,14 @@ class Trainer:
                                      )(key), 1, 0)
         (params, opt, updates), m = jax.lax.scan(one, (params, opt, updates), keys)
         return params, opt, updates, jax.tree.map(lambda x: jnp.mean(x, axis=0), m)
+
+    def _sample(self, buffer, key) -> Transition:
+        """One seed's batch of replayed sequences (hindsight-relabelled: uavjax.agents.her)."""
+        cfg = self.config
+        if not self.her:
+            return self.buffer.sample(buffer, key).experience
+        return her.sample(buffer, key, cfg.batch_size // cfg.seq_len, cfg.sample_length,
+                          cfg.her_horizon, cfg.her_ratio, self.env.config)
 
     def _no_learn(self, params, opt, buffer, key, updates):
         zeros = jnp.zeros(updates.shape)

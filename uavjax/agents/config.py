@@ -57,6 +57,13 @@ class TrainConfig:
                      "bootstraps (1 = the one-step target of TD3/SAC/DDPG; 3 measured "
                      "slower for 3DDC-D in scenario 2, RESULTS.md)")
 
+    her_ratio: float = _f(0.0, "hindsight relabelling (HER's future strategy, "
+                          "uavjax.agents.her): the fraction of replayed sequences whose "
+                          "target becomes a position the drone reached later in the same "
+                          "episode; 0 = off (nav task with one target per episode)")
+    her_horizon: int = _f(100, "hindsight relabelling: the relabelled target is reached at "
+                          "most this many steps after a sequence's last step")
+
     env: EnvConfig = _f(EnvConfig(), "the environment trained in")
 
     # Sizes.
@@ -147,6 +154,12 @@ class TrainConfig:
         return self.burn_in + self.seq_len + self.n_step - 1
 
     @property
+    def buffer_length(self) -> int:
+        """Steps per sequence read from the buffer: `sample_length`, and `her_horizon` more
+        for hindsight relabelling."""
+        return self.sample_length + (self.her_horizon if self.her_ratio > 0 else 0)
+
+    @property
     def steps_per_chunk(self) -> int:
         return self.num_envs * self.chunk_steps
 
@@ -161,7 +174,7 @@ class TrainConfig:
     def _validate(self) -> None:
         positive = ("total_steps", "num_envs", "chunk_steps", "batch_size", "buffer_size",
                     "policy_delay", "lstm_size", "mlp_hidden", "eval_every", "eval_episodes",
-                    "seq_len", "n_step")
+                    "seq_len", "n_step", "her_horizon")
         for name in positive:
             value = getattr(self, name)
             if not isinstance(value, int) or value <= 0:
@@ -188,9 +201,19 @@ class TrainConfig:
                              f"({self.seq_len})")
         if self.memoryless and self.burn_in:
             raise ValueError("burn_in needs seq_len > 1 (seq_len 1 is the memoryless LSTM)")
-        if self.buffer_size // self.num_envs < self.sample_length + 1:
+        if not 0 <= self.her_ratio <= 1:
+            raise ValueError(f"her_ratio must be in [0, 1], got {self.her_ratio!r}")
+        if self.her_ratio > 0:
+            env = self.env
+            if env.task != "nav" or env.nav_targets != 1:
+                raise ValueError("hindsight relabelling (her_ratio > 0) needs the nav task "
+                                 "with one target per episode")
+            if env.arrival_reward in (0.0, env.collision_reward):
+                raise ValueError("hindsight relabelling needs an arrival reward that is "
+                                 "neither 0 nor the collision reward")
+        if self.buffer_size // self.num_envs < self.buffer_length + 1:
             raise ValueError(f"buffer_size ({self.buffer_size}) holds fewer than "
-                             f"{self.sample_length + 1} steps per env at {self.num_envs} envs")
+                             f"{self.buffer_length + 1} steps per env at {self.num_envs} envs")
 
     def to_json(self) -> dict:
         return to_dict(self)

@@ -40,6 +40,15 @@ def wrap_angle(a: jnp.ndarray) -> jnp.ndarray:
     return (a + jnp.pi) % (2 * jnp.pi) - jnp.pi
 
 
+def target_features(rel: jnp.ndarray, yaw: jnp.ndarray) -> jnp.ndarray:
+    """The observation's target entries (uavjax.envs.observation.TARGET) of a target at
+    world-frame offset `rel` (..., 3) from a vehicle of heading `yaw` (...): heading
+    relative to yaw, elevation and 3-D distance, (..., 3)."""
+    heading = wrap_angle(jnp.arctan2(rel[..., 1], rel[..., 0]) - yaw)
+    elevation = jnp.arctan2(rel[..., 2], jnp.linalg.norm(rel[..., :2], axis=-1))
+    return jnp.stack([heading, elevation, jnp.linalg.norm(rel, axis=-1)], axis=-1)
+
+
 class UAVNavEnv(brax_base.Env):
     """Quadrotor flying to targets with 20 lidar ranges and the target's relative position."""
 
@@ -120,6 +129,12 @@ class UAVNavEnv(brax_base.Env):
 
     def quaternion(self, data: mjx.Data) -> jnp.ndarray:
         return data.qpos[self._qadr + 3:self._qadr + 7]
+
+    def pose(self, data: mjx.Data) -> jnp.ndarray:
+        """Position and heading (x, y, z, yaw): all the target entries of an observation
+        depend on besides the target (hindsight relabelling, uavjax.agents.her)."""
+        return jnp.concatenate([self.position(data),
+                                controller.yaw_of(self.quaternion(data))[None]])
 
     def velocity(self, data: mjx.Data) -> jnp.ndarray:
         """World-frame linear velocity."""
@@ -315,12 +330,8 @@ class UAVNavEnv(brax_base.Env):
     def _observe(self, data, ranges, target, prev_action) -> jnp.ndarray:
         """The observation (uavjax.envs.observation): ranges, previous command, heading,
         elevation and distance to the target."""
-        rel = target - self.position(data)
-        yaw = controller.yaw_of(self.quaternion(data))
-        heading = wrap_angle(jnp.arctan2(rel[1], rel[0]) - yaw)
-        horizontal = jnp.linalg.norm(rel[:2])
-        elevation = jnp.arctan2(rel[2], horizontal)
-        dist = jnp.linalg.norm(rel)
-        return jnp.concatenate([ranges, prev_action, jnp.stack([heading, elevation, dist])])
+        pose = self.pose(data)
+        return jnp.concatenate([ranges, prev_action,
+                                target_features(target - pose[:3], pose[3])])
 
 

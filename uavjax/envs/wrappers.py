@@ -15,17 +15,27 @@ from brax.envs.base import Env, State, Wrapper
 from brax.envs.wrappers.training import EpisodeWrapper, VmapWrapper
 
 # info entries owned by the wrappers; every other entry belongs to the env and is reset.
-_WRAPPER_KEYS = ("steps", "truncation", "episode_metrics", "episode_done", "final_obs")
+_WRAPPER_KEYS = ("steps", "truncation", "episode_metrics", "episode_done", "final_obs",
+                 "final_pose")
 
 
 class AutoResetWrapper(Wrapper):
     """Replaces finished envs by a fresh `reset`; `info['final_obs']` keeps the last
-    observation of the finished episode (for bootstrapping truncated transitions)."""
+    observation of the finished episode (for bootstrapping truncated transitions), and,
+    given `pose` (one env's `pose(pipeline_state)`), `info['final_pose']` its last pose."""
+
+    def __init__(self, env: Env, pose: Callable | None = None):
+        super().__init__(env)
+        self._pose = None if pose is None else jax.vmap(pose)
+
+    def _keep_final(self, state: State) -> State:
+        state.info["final_obs"] = state.obs
+        if self._pose is not None:
+            state.info["final_pose"] = self._pose(state.pipeline_state)
+        return state
 
     def reset(self, rng: jax.Array) -> State:
-        state = self.env.reset(rng)
-        state.info["final_obs"] = state.obs
-        return state
+        return self._keep_final(self.env.reset(rng))
 
     def step(self, state: State, action: jax.Array) -> State:
         if "steps" in state.info:
@@ -33,8 +43,7 @@ class AutoResetWrapper(Wrapper):
                               state.info["steps"])
             state.info.update(steps=steps)
         state = state.replace(done=jnp.zeros_like(state.done))
-        state = self.env.step(state, action)
-        state.info["final_obs"] = state.obs
+        state = self._keep_final(self.env.step(state, action))
         return jax.lax.cond(jnp.any(state.done), self._reset_done, lambda s: s, state)
 
     def _reset_done(self, state: State) -> State:
@@ -62,12 +71,14 @@ def wrap_for_training(
     episode_length: int | None = None,
     action_repeat: int = 1,
     randomization_fn: Callable | None = None,
+    keep_pose: bool = False,
 ) -> Wrapper:
     """Batched env with a time limit (truncation, not termination) and full auto-reset.
 
     `reset` takes a batch of keys (num_envs, 2). The signature matches brax's
     `envs.training.wrap`, so it can be passed as `wrap_env_fn` to brax's training agents.
-    `episode_length` defaults to the task's time limit.
+    `episode_length` defaults to the task's time limit. `keep_pose`: also keep each
+    finished episode's last `env.pose` in `info['final_pose']` (hindsight relabelling).
     """
     if randomization_fn is not None:
         raise ValueError("domain randomisation is not supported by uavjax environments")
@@ -77,7 +88,7 @@ def wrap_for_training(
         raise ValueError(f"episode_length must be positive, got {episode_length}")
     env = VmapWrapper(env)
     env = EpisodeWrapper(env, episode_length, action_repeat)
-    return AutoResetWrapper(env)
+    return AutoResetWrapper(env, pose=env.unwrapped.pose if keep_pose else None)
 
 
 def random_rollout(env: Env, num_envs: int, steps: int,
