@@ -141,9 +141,11 @@ def test_a_stop_request_stops_before_the_next_chunk(tmp_path, monkeypatch):
     assert not training.STOP.is_set()
 
 
-def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path, monkeypatch):
+@pytest.mark.parametrize("cfg", [TINY, dataclasses.replace(TINY, her_ratio=0.5, her_horizon=8)],
+                         ids=["plain", "her"])
+def test_resume_after_a_kill_equals_an_uninterrupted_run(cfg, tmp_path, monkeypatch):
     whole, killed = tmp_path / "whole", tmp_path / "killed"
-    train(TINY, whole)
+    train(cfg, whole)
 
     real_save = checkpoint.save
     calls = []
@@ -156,15 +158,15 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path, monkeypatch):
 
     monkeypatch.setattr(checkpoint, "save", save_then_die)
     with pytest.raises(KeyboardInterrupt):
-        train(TINY, killed)
+        train(cfg, killed)
     monkeypatch.setattr(checkpoint, "save", real_save)
-    assert checkpoint.latest_step(killed) == calls[0] < TINY.total_steps
-    train(TINY, killed, resume=True)
+    assert checkpoint.latest_step(killed) == calls[0] < cfg.total_steps
+    train(cfg, killed, resume=True)
 
-    assert checkpoint.latest_step(killed) == checkpoint.latest_step(whole) == TINY.total_steps
+    assert checkpoint.latest_step(killed) == checkpoint.latest_step(whole) == cfg.total_steps
     for name in ("progress.csv", "episodes.csv"):
         assert read_rows(killed / name) == read_rows(whole / name)
-    template = training.seed_state(training.make_trainer(TINY.resolve(), StubEnv()).init(), 0)
+    template = training.seed_state(training.make_trainer(cfg.resolve(), StubEnv()).init(), 0)
     _, a = checkpoint.restore_state(whole, template)
     _, b = checkpoint.restore_state(killed, template)
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
@@ -174,7 +176,7 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path, monkeypatch):
     assert types(b) == types(template)
     # The run is done: a fresh start there is refused.
     with pytest.raises(checkpoint.CheckpointError, match="already holds a run"):
-        train(TINY, whole)
+        train(cfg, whole)
 
 
 def test_a_resumed_run_whose_log_has_fewer_columns_widens_it(tmp_path):

@@ -60,7 +60,8 @@ class TrainConfig:
     her_ratio: float = _f(0.0, "hindsight relabelling (HER's future strategy, "
                           "uavjax.agents.her): the fraction of replayed sequences whose "
                           "target becomes a position the drone reached later in the same "
-                          "episode; 0 = off (nav task with one target per episode)")
+                          "episode; 0 = off (nav task with one target per episode; 0.5 "
+                          "measured slower for 3DDC-S in scenario 2, RESULTS.md)")
     her_horizon: int = _f(100, "hindsight relabelling: the relabelled target is reached at "
                           "most this many steps after a sequence's last step")
 
