@@ -81,8 +81,8 @@ class TrainConfig:
     # Optimisation (authors' code: Adam 3e-4, batch 256, gamma 0.99).
     actor_lr: float = _f(3e-4, "Adam learning rate of the actor")
     critic_lr: float = _f(3e-4, "Adam learning rate of the critic (1e-3 for 3DDC-S in "
-                          "scenario 2: 90 % one evaluation sooner at the median of 3 seeds, "
-                          "not yet the default; RESULTS.md)")
+                          "scenario 2: 90 % sooner on 4 of 6 seeds, later on 1; not yet "
+                          "the default; RESULTS.md)")
     gamma: float = _f(0.99, "discount")
     tau: float | None = _f(None, "target network step size (optax.incremental_update); "
                            "default 0.02 for sac with the lstm actor (3DDC-S: 504 k transitions "
