@@ -8,6 +8,8 @@ target and collides outside the arena or the altitude limits, with the env's rew
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 from brax.envs.base import Env, State
@@ -23,6 +25,8 @@ ARENA = 4.9
 TINY = TrainConfig(total_steps=4 * 16 * 8, num_envs=8, chunk_steps=16, updates_per_step=1,
                    batch_size=32, buffer_size=2048, learning_starts=64, eval_every=2 * 16 * 8,
                    eval_episodes=8, mlp_hidden=32, env=CONFIG)
+# TINY with hindsight relabelling, 8 steps ahead.
+TINY_HER = dataclasses.replace(TINY, her_ratio=0.5, her_horizon=8)
 
 
 class StubEnv(Env):

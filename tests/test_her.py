@@ -1,13 +1,11 @@
 """Hindsight relabelling (uavjax.agents.her): a hand-computed sequence, the goal drawn only
 from the same episode, and the poses a training run stores reproducing its observations."""
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from stub_env import CONFIG, TINY, StubEnv
+from stub_env import CONFIG, TINY_HER, StubEnv
 from uavjax.agents import her
 from uavjax.agents.replay import Transition
 from uavjax.training import make_trainer
@@ -98,7 +96,7 @@ def test_a_run_stores_the_poses_of_its_observations():
     """In a training run (the stub env), every stored observation's target entries put the
     target at one place throughout its episode, at `obs` and at `next_obs` alike (also at
     the last step before an auto-reset), given the stored poses; and poses chain."""
-    cfg = dataclasses.replace(TINY, her_ratio=0.5, her_horizon=8).resolve()
+    cfg = TINY_HER.resolve()
     trainer = make_trainer(cfg, StubEnv(cfg.env))
     ts = trainer.init(0)
     for _ in range(3):

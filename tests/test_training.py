@@ -16,7 +16,7 @@ import uavjax
 from conftest import learning_config
 from test_cli import as_options, one_line_exit_2
 from stub_env import CONFIG as STUB
-from stub_env import TINY, StubEnv
+from stub_env import TINY, TINY_HER, StubEnv
 from uavjax import checkpoint, reliability, training
 from uavjax.plot import moving_average, reward_figure, success_figure
 from uavjax.runlog import RunLog
@@ -141,8 +141,7 @@ def test_a_stop_request_stops_before_the_next_chunk(tmp_path, monkeypatch):
     assert not training.STOP.is_set()
 
 
-@pytest.mark.parametrize("cfg", [TINY, dataclasses.replace(TINY, her_ratio=0.5, her_horizon=8)],
-                         ids=["plain", "her"])
+@pytest.mark.parametrize("cfg", [TINY, TINY_HER], ids=["plain", "her"])
 def test_resume_after_a_kill_equals_an_uninterrupted_run(cfg, tmp_path, monkeypatch):
     whole, killed = tmp_path / "whole", tmp_path / "killed"
     train(cfg, whole)

@@ -85,8 +85,7 @@ class Trainer:
 
     def __post_init__(self):
         cfg = self.config
-        self.her = cfg.her_ratio > 0
-        self.train_env = envs.wrap_for_training(self.env, keep_pose=self.her)
+        self.train_env = envs.wrap_for_training(self.env, keep_pose=cfg.relabels)
         self.buffer = make_buffer(cfg.num_envs, cfg.buffer_size, cfg.batch_size // cfg.seq_len,
                                   cfg.buffer_length)
         self.chunk = jax.jit(self._chunk, donate_argnums=0)
@@ -131,7 +130,7 @@ class Trainer:
         example = Transition(obs=obs0, action=jnp.zeros(3), reward=jnp.zeros(()),
                              terminal=jnp.zeros(()), next_obs=obs0, first=jnp.zeros(()),
                              carry=self.agent.initial_carry(),
-                             pose=jnp.zeros(8) if self.her else None)
+                             pose=jnp.zeros(8) if cfg.relabels else None)
         buffer = jax.vmap(lambda _: self.buffer.init(example))(jnp.arange(seeds))
         zeros = jnp.zeros((seeds,), jnp.int32)
         ts = TrainingState(params=params, opt=opt, env_state=env_state, carry=carry,
@@ -179,7 +178,7 @@ class Trainer:
         state = self._env(self.train_env.step, ts.env_state, action)
         done = state.done
         pose = None
-        if self.her:  # the pose at obs (before the step) and at next_obs (before a reset)
+        if cfg.relabels:  # the pose at obs (before the step) and at next_obs (before a reset)
             pose = jnp.concatenate([self._env(jax.vmap(self.env.pose),
                                               ts.env_state.pipeline_state),
                                     state.info["final_pose"]], axis=-1)
@@ -228,7 +227,7 @@ class Trainer:
     def _sample(self, buffer, key) -> Transition:
         """One seed's batch of replayed sequences (hindsight-relabelled: uavjax.agents.her)."""
         cfg = self.config
-        if not self.her:
+        if not cfg.relabels:
             return self.buffer.sample(buffer, key).experience
         return her.sample(buffer, key, cfg.batch_size // cfg.seq_len, cfg.sample_length,
                           cfg.her_horizon, cfg.her_ratio, self.env.config)

@@ -157,10 +157,15 @@ class TrainConfig:
         return self.burn_in + self.seq_len + self.n_step - 1
 
     @property
+    def relabels(self) -> bool:
+        """Whether replayed sequences are hindsight-relabelled (uavjax.agents.her)."""
+        return self.her_ratio > 0
+
+    @property
     def buffer_length(self) -> int:
         """Steps per sequence read from the buffer: `sample_length`, and `her_horizon` more
         for hindsight relabelling."""
-        return self.sample_length + (self.her_horizon if self.her_ratio > 0 else 0)
+        return self.sample_length + (self.her_horizon if self.relabels else 0)
 
     @property
     def steps_per_chunk(self) -> int:
@@ -206,7 +211,7 @@ class TrainConfig:
             raise ValueError("burn_in needs seq_len > 1 (seq_len 1 is the memoryless LSTM)")
         if not 0 <= self.her_ratio <= 1:
             raise ValueError(f"her_ratio must be in [0, 1], got {self.her_ratio!r}")
-        if self.her_ratio > 0:
+        if self.relabels:
             env = self.env
             if env.task != "nav" or env.nav_targets != 1:
                 raise ValueError("hindsight relabelling (her_ratio > 0) needs the nav task "
