@@ -406,16 +406,39 @@ def test_config_defaults_follow_the_paper():
     assert dataclasses.asdict(TrainConfig.from_json(td3.to_json())) == dataclasses.asdict(td3)
 
 
-@pytest.mark.parametrize("algo, net, tau", [
-    ("sac", "lstm", 0.02), ("sac", "mlp", 0.005), ("td3", "lstm", 0.005),
-    ("td3", "mlp", 0.005), ("ddpg", "mlp", 0.005),
+@pytest.mark.parametrize("algo, net, tau, critic_lr", [
+    ("sac", "lstm", 0.02, 1e-3), ("sac", "mlp", 0.005, 3e-4), ("td3", "lstm", 0.005, 3e-4),
+    ("td3", "mlp", 0.005, 3e-4), ("ddpg", "mlp", 0.005, 3e-4),
 ])
-def test_target_step_size_defaults_by_approach(algo, net, tau):
-    """tau: 0.02 for 3DDC-S (measured faster), 0.005 elsewhere; a given tau is kept, and a
-    resolved config keeps its tau through its JSON (old runs' 0.005 resumes as 0.005)."""
+def test_measured_defaults_by_approach(algo, net, tau, critic_lr):
+    """tau 0.02 and critic lr 1e-3 for 3DDC-S (measured faster), 0.005 and 3e-4 elsewhere; a
+    given value is kept, and a resolved config keeps its values through its JSON (an old
+    run's 0.005 and 3e-4 resume as they were)."""
     cfg = TrainConfig(algo=algo, net=net).resolve()
-    assert cfg.tau == tau
-    assert TrainConfig(algo=algo, net=net, tau=0.1).resolve().tau == 0.1
-    assert TrainConfig.from_json(cfg.to_json()).resolve().tau == tau
+    assert (cfg.tau, cfg.critic_lr) == (tau, critic_lr)
+    given = TrainConfig(algo=algo, net=net, tau=0.1, critic_lr=5e-4).resolve()
+    assert (given.tau, given.critic_lr) == (0.1, 5e-4)
+    old = dict(cfg.to_json(), tau=0.005, critic_lr=3e-4)
+    assert (TrainConfig.from_json(old).tau, TrainConfig.from_json(old).critic_lr) == (0.005, 3e-4)
     with pytest.raises(ValueError, match="tau must be in"):
         TrainConfig(algo=algo, net=net, tau=0.0).resolve()
+    with pytest.raises(ValueError, match="critic_lr must be positive"):
+        TrainConfig(algo=algo, net=net, critic_lr=0.0).resolve()
+
+
+@pytest.mark.parametrize("algo", ["td3", "ddpg"])
+def test_exploration_noise_is_spread_over_the_envs_when_asked(algo):
+    """--expl-noise-max: env i of 4 explores at 0.1 + 0.1 i (0.1 ... 0.4); without it every
+    env at --expl-noise. Measured as the std of explored minus deterministic actions over
+    4 000 draws (tanh outputs near 0, so the [-1, 1] clip seldom acts)."""
+    obs = jnp.zeros((4, OBS))
+    for kw, want in (({}, [0.1] * 4), ({"expl_noise_max": 0.4}, [0.1, 0.2, 0.3, 0.4])):
+        agent = agent_for(algo, "mlp", **kw)
+        params, _ = agent.init(jax.random.PRNGKey(0))
+        act = jax.jit(jax.vmap(lambda k: agent.act(params.actor, obs, None, k, True)[0]))
+        mode = agent.act(params.actor, obs, None, jax.random.PRNGKey(0), False)[0]
+        assert float(jnp.abs(mode).max()) < 0.3
+        noise = act(jax.random.split(jax.random.PRNGKey(1), 4000)) - mode
+        np.testing.assert_allclose(np.asarray(noise.std(axis=(0, 2))), want, rtol=0.06)
+    with pytest.raises(ValueError, match="expl_noise_max .* must be at least"):
+        TrainConfig(algo=algo, expl_noise_max=0.05).resolve()

@@ -80,9 +80,9 @@ class TrainConfig:
 
     # Optimisation (authors' code: Adam 3e-4, batch 256, gamma 0.99).
     actor_lr: float = _f(3e-4, "Adam learning rate of the actor")
-    critic_lr: float = _f(3e-4, "Adam learning rate of the critic (1e-3 for 3DDC-S in "
-                          "scenario 2: 90 % sooner on 4 of 6 seeds, later on 1; not yet "
-                          "the default; RESULTS.md)")
+    critic_lr: float | None = _f(None, "Adam learning rate of the critic; default 1e-3 for "
+                                 "sac with the lstm actor (3DDC-S: 90 % sooner than at 3e-4 "
+                                 "on 4 of 6 seeds, later on 1; RESULTS.md), else 3e-4")
     gamma: float = _f(0.99, "discount")
     tau: float | None = _f(None, "target network step size (optax.incremental_update); "
                            "default 0.02 for sac with the lstm actor (3DDC-S: 504 k transitions "
@@ -92,6 +92,10 @@ class TrainConfig:
     policy_noise: float = _f(0.2, "td3: target policy smoothing noise std")
     noise_clip: float = _f(0.5, "td3: target policy smoothing clip")
     expl_noise: float = _f(0.1, "td3/ddpg: Gaussian exploration noise std")
+    expl_noise_max: float | None = _f(None, "td3/ddpg: explore each env at its own noise "
+                                      "std, spread evenly over the envs from --expl-noise "
+                                      "to this (FastTD3's mixed noise scales, fixed per env); "
+                                      "default: every env at --expl-noise")
     alpha_lr: float = _f(3e-4, "sac: learning rate of the entropy temperature")
     init_alpha: float = _f(0.1, "sac: initial entropy temperature")
     target_entropy: float = _f(-3.0, "sac: target entropy")
@@ -138,10 +142,14 @@ class TrainConfig:
             burn_in = 4 if net == "lstm" and seq_len > 1 else 0
         if not isinstance(self.env, EnvConfig):
             raise ValueError(f"env must be an EnvConfig, got {type(self.env).__name__}")
-        # RESULTS.md, "A faster target critic for 3DDC-S"
-        tau = self.tau if self.tau is not None else (
-            0.02 if self.algo == "sac" and net == "lstm" else 0.005)
-        cfg = dataclasses.replace(self, net=net, seq_len=seq_len, burn_in=burn_in, tau=tau)
+        # 3DDC-S's measured defaults (RESULTS.md): tau from "A faster target critic for
+        # 3DDC-S", critic_lr from "Hindsight relabelling, ... and a faster critic for 3DDC-S"
+        sac_lstm = self.algo == "sac" and net == "lstm"
+        tau = self.tau if self.tau is not None else (0.02 if sac_lstm else 0.005)
+        critic_lr = self.critic_lr if self.critic_lr is not None else (
+            1e-3 if sac_lstm else 3e-4)
+        cfg = dataclasses.replace(self, net=net, seq_len=seq_len, burn_in=burn_in, tau=tau,
+                                  critic_lr=critic_lr)
         cfg._validate()
         return cfg
 
@@ -201,6 +209,9 @@ class TrainConfig:
         for name in ("policy_noise", "noise_clip", "expl_noise"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be non-negative, got {getattr(self, name)!r}")
+        if self.expl_noise_max is not None and not self.expl_noise_max >= self.expl_noise:
+            raise ValueError(f"expl_noise_max ({self.expl_noise_max!r}) must be at least "
+                             f"expl_noise ({self.expl_noise!r})")
         if self.matmul_dtype not in MATMUL_DTYPES:
             raise ValueError(f"unknown matmul dtype {self.matmul_dtype!r}: choose one of "
                              f"{MATMUL_DTYPES}")

@@ -16,6 +16,7 @@ observation.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 import jax
@@ -109,9 +110,18 @@ class Agent:
         else:
             action = jnp.tanh(out)
             if explore:
-                noise = self.config.expl_noise * jax.random.normal(key, action.shape)
+                noise = self.noise_std(action.shape[:-1]) * jax.random.normal(key, action.shape)
                 action = jnp.clip(action + noise, -1.0, 1.0)
         return action, carry
+
+    def noise_std(self, envs: tuple[int, ...]) -> jnp.ndarray:
+        """td3/ddpg: the exploration noise std of each of `envs` (shape envs + (1,)): all at
+        `expl_noise`, or spread evenly from it to `expl_noise_max` over the flattened envs."""
+        cfg = self.config
+        count = math.prod(envs)
+        if cfg.expl_noise_max is None or count < 2:
+            return jnp.full(envs + (1,), cfg.expl_noise)
+        return jnp.linspace(cfg.expl_noise, cfg.expl_noise_max, count).reshape(envs + (1,))
 
     # Learning -----------------------------------------------------------------------------
     def _unroll(self, actor_params: Params, seq: Transition):
