@@ -27,6 +27,18 @@ jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 import uavjax.envs as envs  # noqa: E402
 from uavjax.agents.config import TrainConfig  # noqa: E402
 
+# pytest-xdist (--dist loadfile) hands each worker whole files in collection order; started
+# last, the longest files leave the other worker idle. These run first, longest first (the
+# full suite's per-file times, cold cache), the rest in their usual order.
+LONGEST_FIRST = ["test_training.py", "test_seeds.py", "test_sharding.py", "test_eval.py",
+                 "test_brax_sac.py"]
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: files keep
+    # their tests' order
+
 # Scenario 1, no wind, targets 1-1.7 m from the start, 16 s episodes: an easy case that a
 # short run learns (test_training) and train.py runs end to end (test_cli) with the same
 # shapes, so that the two share one compiled trainer.

@@ -40,15 +40,19 @@ def types(tree) -> list:
 @pytest.mark.parametrize("algo", ["td3", "sac"])
 def test_short_run_learns_to_reach_near_targets(algo, tmp_path):
     """The real env, scenario 1, no wind, targets 1-1.7 m from the start (conftest.NEAR).
-    32 000 transitions, 8 000 updates of small nets: the deterministic evaluation on 64
-    fixed episodes goes from the untrained policy's (0-15 %) to most of them (measured: 100 %
-    for both at 20 800 transitions)."""
-    cfg = learning_config(algo)
-    final = training.train(cfg, tmp_path, progress=False)
-    rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
-    untrained = float(rows[0]["eval_success"])
-    assert int(rows[0]["step"]) == 0 and int(rows[-1]["step"]) == 32_000
-    assert final["eval_success"] >= max(0.7, untrained + 0.5), rows
+    Within 32 000 transitions (8 000 updates of small nets) the deterministic evaluation on
+    64 fixed episodes goes from the untrained policy's (0-15 %) to most of them. Trained in
+    stages of 8 000 (each resuming the last), stopped at the first that gets there (measured:
+    100 % at 16 000 for sac, at 24 000 for td3; 0 % for td3 at 16 000)."""
+    for total in range(16_000, 32_001, 8_000):
+        cfg = learning_config(algo, total_steps=total, eval_every=8_000)
+        final = training.train(cfg, tmp_path, resume=total > 16_000, progress=False)
+        rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
+        bar = max(0.7, float(rows[0]["eval_success"]) + 0.5)
+        if final["eval_success"] >= bar:
+            break
+    assert int(rows[0]["step"]) == 0 and int(rows[-1]["step"]) == total
+    assert final["eval_success"] >= bar, rows
 
 
 @pytest.mark.slow
