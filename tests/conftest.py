@@ -28,8 +28,8 @@ import uavjax.envs as envs  # noqa: E402
 from uavjax.agents.config import TrainConfig  # noqa: E402
 
 # pytest-xdist (--dist loadfile) hands each worker whole files in collection order; started
-# last, the longest files leave the other worker idle. These run first, longest first (the
-# full suite's per-file times, cold cache), the rest in their usual order.
+# last, the longest files leave the other worker idle. These run first, longest first (by
+# the full suite's per-file times of 2026-12-18), the rest in their usual order.
 LONGEST_FIRST = ["test_training.py", "test_seeds.py", "test_sharding.py", "test_eval.py",
                  "test_brax_sac.py"]
 
