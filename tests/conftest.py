@@ -36,8 +36,8 @@ LONGEST_FIRST = ["test_training.py", "test_seeds.py", "test_sharding.py", "test_
 
 def pytest_collection_modifyitems(items):
     rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: files keep
-    # their tests' order
+    # a stable sort: each file's tests keep their order
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
 
 # Scenario 1, no wind, targets 1-1.7 m from the start, 16 s episodes: an easy case that a
 # short run learns (test_training) and train.py runs end to end (test_cli) with the same

@@ -418,8 +418,8 @@ def test_measured_defaults_by_approach(algo, net, tau, critic_lr):
     assert (cfg.tau, cfg.critic_lr) == (tau, critic_lr)
     given = TrainConfig(algo=algo, net=net, tau=0.1, critic_lr=5e-4).resolve()
     assert (given.tau, given.critic_lr) == (0.1, 5e-4)
-    old = dict(cfg.to_json(), tau=0.005, critic_lr=3e-4)
-    assert (TrainConfig.from_json(old).tau, TrainConfig.from_json(old).critic_lr) == (0.005, 3e-4)
+    old = TrainConfig.from_json(dict(cfg.to_json(), tau=0.005, critic_lr=3e-4))
+    assert (old.tau, old.critic_lr) == (0.005, 3e-4)
     with pytest.raises(ValueError, match="tau must be in"):
         TrainConfig(algo=algo, net=net, tau=0.0).resolve()
     with pytest.raises(ValueError, match="critic_lr must be positive"):

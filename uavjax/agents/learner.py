@@ -118,10 +118,10 @@ class Agent:
         """td3/ddpg: the exploration noise std of each of `envs` (shape envs + (1,)): all at
         `expl_noise`, or spread evenly from it to `expl_noise_max` over the flattened envs."""
         cfg = self.config
-        count = math.prod(envs)
-        if cfg.expl_noise_max is None or count < 2:
+        if cfg.expl_noise_max is None:
             return jnp.full(envs + (1,), cfg.expl_noise)
-        return jnp.linspace(cfg.expl_noise, cfg.expl_noise_max, count).reshape(envs + (1,))
+        return jnp.linspace(cfg.expl_noise, cfg.expl_noise_max,
+                            math.prod(envs)).reshape(envs + (1,))
 
     # Learning -----------------------------------------------------------------------------
     def _unroll(self, actor_params: Params, seq: Transition):
