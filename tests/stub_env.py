@@ -27,6 +27,8 @@ TINY = TrainConfig(total_steps=4 * 16 * 8, num_envs=8, chunk_steps=16, updates_p
                    eval_episodes=8, mlp_hidden=32, env=CONFIG)
 # TINY with hindsight relabelling, 8 steps ahead.
 TINY_HER = dataclasses.replace(TINY, her_ratio=0.5, her_horizon=8)
+# TINY with exploration noise correlated in time (a noise state in the TrainingState).
+TINY_OU = dataclasses.replace(TINY, expl_noise_corr=0.9)
 
 
 class StubEnv(Env):

@@ -442,3 +442,40 @@ def test_exploration_noise_is_spread_over_the_envs_when_asked(algo):
         np.testing.assert_allclose(np.asarray(noise.std(axis=(0, 2))), want, rtol=0.06)
     with pytest.raises(ValueError, match="expl_noise_max .* must be at least"):
         TrainConfig(algo=algo, expl_noise_max=0.05).resolve()
+
+
+def lag_correlation(x: np.ndarray, lag: int) -> float:
+    """The correlation of x[t] with x[t + lag] over the leading (time) axis, pooled."""
+    return float(np.corrcoef(x[:-lag].ravel(), x[lag:].ravel())[0, 1])
+
+
+@pytest.mark.parametrize("algo", ["td3", "ddpg"])
+def test_correlated_exploration_noise_keeps_its_std_and_decays_as_rho_to_the_lag(algo):
+    """--expl-noise-corr 0.9: from a stationary draw, 20 000 steps of `next_noise` in 8
+    envs keep each env's std (0.1, or 0.1 ... 0.4 with --expl-noise-max) and correlate
+    t with t + k as 0.9^k (an AR(1) process); act adds the given noise, clipped."""
+    for kw, want in (({}, [0.1] * 8), ({"expl_noise_max": 0.4}, np.linspace(0.1, 0.4, 8))):
+        agent = agent_for(algo, "mlp", expl_noise_corr=0.9, **kw)
+        first = agent.initial_noise(jax.random.PRNGKey(0), (8,))
+        path = jax.jit(lambda n0: jax.lax.scan(lambda n, k: (agent.next_noise(n, k),) * 2,
+                                               n0, jax.random.split(jax.random.PRNGKey(1),
+                                                                    20_000))[1])(first)
+        path = np.asarray(path)  # (time, envs, 3)
+        np.testing.assert_allclose(path.std(axis=(0, 2)), want, rtol=0.08)
+        scaled = path / np.asarray(want)[None, :, None]
+        for lag in (1, 5, 20):
+            assert abs(lag_correlation(scaled, lag) - 0.9 ** lag) < 0.03
+    params, _ = agent.init(jax.random.PRNGKey(0))
+    obs = jnp.zeros((8, OBS))
+    mode = agent.act(params.actor, obs, None, jax.random.PRNGKey(0), False)[0]
+    noise = jnp.full((8, 3), 0.25).at[0].set(5.0)
+    explored = agent.act(params.actor, obs, None, jax.random.PRNGKey(0), True, noise=noise)[0]
+    np.testing.assert_allclose(explored[1:], mode[1:] + 0.25, atol=1e-6)
+    np.testing.assert_array_equal(explored[0], 1.0)
+    # Independent draws without the option (TD3's default), as before it.
+    uncorrelated = agent_for(algo, "mlp")
+    assert not uncorrelated.config.correlated_noise
+    assert not agent_for("sac", "mlp", expl_noise_corr=0.9).config.correlated_noise
+    for bad in (1.0, -0.1):
+        with pytest.raises(ValueError, match="expl_noise_corr must be in"):
+            TrainConfig(algo=algo, expl_noise_corr=bad).resolve()

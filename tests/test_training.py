@@ -16,7 +16,7 @@ import uavjax
 from conftest import learning_config
 from test_cli import as_options, one_line_exit_2
 from stub_env import CONFIG as STUB
-from stub_env import TINY, TINY_HER, StubEnv
+from stub_env import TINY, TINY_HER, TINY_OU, StubEnv
 from uavjax import checkpoint, reliability, training
 from uavjax.plot import moving_average, reward_figure, success_figure
 from uavjax.runlog import RunLog
@@ -145,7 +145,7 @@ def test_a_stop_request_stops_before_the_next_chunk(tmp_path, monkeypatch):
     assert not training.STOP.is_set()
 
 
-@pytest.mark.parametrize("cfg", [TINY, TINY_HER], ids=["plain", "her"])
+@pytest.mark.parametrize("cfg", [TINY, TINY_HER, TINY_OU], ids=["plain", "her", "ou"])
 def test_resume_after_a_kill_equals_an_uninterrupted_run(cfg, tmp_path, monkeypatch):
     whole, killed = tmp_path / "whole", tmp_path / "killed"
     train(cfg, whole)
@@ -180,6 +180,32 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(cfg, tmp_path, monkeypa
     # The run is done: a fresh start there is refused.
     with pytest.raises(checkpoint.CheckpointError, match="already holds a run"):
         train(cfg, whole)
+
+
+@pytest.mark.parametrize("corr, want", [(0.0, 0.0), (0.9, 0.9)])
+def test_the_trainer_explores_with_the_noise_process_it_is_given(corr, want):
+    """The noise in the actions a td3 run stores (stored minus deterministic action, the
+    actor fixed: no updates) correlates from one step to the next as --expl-noise-corr
+    says, in every env and seed of a group, and keeps the std of --expl-noise."""
+    cfg = dataclasses.replace(TINY, net="mlp", updates_per_step=0, learning_starts=0,
+                              expl_noise_corr=corr).resolve()
+    trainer = training.make_trainer(cfg, StubEnv())
+    ts = trainer.init([0, 1])
+    for _ in range(12):
+        ts, _ = trainer.chunk(ts)
+    steps = 12 * cfg.chunk_steps
+    seq = jax.tree.map(lambda x: x[:, :, :steps], ts.buffer.experience)
+    mode = jax.vmap(jax.vmap(jax.vmap(lambda p, o: trainer.policy(p, o, None)[0],
+                                      (None, 0)), (None, 0)))(ts.params.actor, seq.obs)
+    action = np.moveaxis(np.asarray(seq.action), 2, 0)  # (time, seeds, envs, 3)
+    noise = action - np.moveaxis(np.asarray(mode), 2, 0)
+    kept = np.abs(action) < 1.0  # an action clipped to [-1, 1] shows less of its noise
+    assert kept.mean() > 0.95
+    np.testing.assert_allclose(noise[kept].std(), 0.1, rtol=0.1)
+    pairs = kept[:-1] & kept[1:]
+    lag1 = np.corrcoef(noise[:-1][pairs], noise[1:][pairs])[0, 1]
+    assert abs(lag1 - want) < 0.06
+    assert (ts.noise is None) == (corr == 0)
 
 
 def test_a_resumed_run_whose_log_has_fewer_columns_widens_it(tmp_path):

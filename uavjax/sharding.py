@@ -70,7 +70,8 @@ def state_shardings(mesh: Mesh, ts: Any) -> Any:
     return ts.replace(params=every(ts.params, replicated), opt=every(ts.opt, replicated),
                       env_state=every(ts.env_state, per_env), carry=every(ts.carry, per_env),
                       first=per_env, buffer=buffer, rng=every(ts.rng, replicated),
-                      env_steps=replicated, updates=replicated, ep_return=per_env)
+                      env_steps=replicated, updates=replicated, ep_return=per_env,
+                      noise=every(ts.noise, per_env))
 
 
 def constrain_state(mesh: Mesh | None, ts: Any) -> Any:

@@ -70,6 +70,9 @@ class TrainingState:
     """Vectorised env steps taken (transitions / num_envs)."""
     updates: jnp.ndarray
     ep_return: jnp.ndarray
+    noise: jnp.ndarray | None = None
+    """(num_envs, 3) td3/ddpg's exploration noise, where it is correlated in time
+    (`expl_noise_corr`); None otherwise (so older checkpoints keep their layout)."""
 
 
 @dataclasses.dataclass
@@ -137,6 +140,9 @@ class Trainer:
                            first=jnp.ones((seeds, cfg.num_envs)), buffer=buffer, rng=rng,
                            env_steps=zeros, updates=zeros,
                            ep_return=jnp.zeros((seeds, cfg.num_envs)))
+        if cfg.correlated_noise:  # its own stream: the other keys stay those of any run
+            ts = ts.replace(noise=jax.vmap(lambda k: self.agent.initial_noise(
+                jax.random.fold_in(k, 0x0015E), (cfg.num_envs,)))(keys))
         # Distinct buffers for every leaf (targets start equal to the online nets), since
         # the chunk donates the whole state; none weakly typed (a Python scalar's type), so
         # that a state restored from a checkpoint or after a chunk has the same types and
@@ -170,8 +176,11 @@ class Trainer:
         rng, k_act, k_rand, k_learn = jnp.moveaxis(
             jax.vmap(lambda k: jax.random.split(k, 4))(ts.rng), 1, 0)
         warmup = ts.env_steps[0] * cfg.num_envs < cfg.learning_starts
+        noise = None
+        if cfg.correlated_noise:  # the noise moves on in warm-up too, and across episodes
+            noise = jax.vmap(agent.next_noise)(ts.noise, k_act)
         action, carry = jax.vmap(functools.partial(agent.act, explore=True))(
-            ts.params.actor, ts.env_state.obs, ts.carry, k_act)
+            ts.params.actor, ts.env_state.obs, ts.carry, k_act, noise=noise)
         uniform = jax.vmap(lambda k: jax.random.uniform(k, action.shape[1:], minval=-1.0,
                                                         maxval=1.0))(k_rand)
         action = jnp.where(warmup, uniform, action)
@@ -200,7 +209,7 @@ class Trainer:
         ts = ts.replace(params=params, opt=opt, env_state=state,
                         carry=reset_carry(carry, done > 0), first=done, buffer=buffer,
                         rng=rng, env_steps=ts.env_steps + 1, updates=updates,
-                        ep_return=jnp.where(done > 0, 0.0, ep_return))
+                        ep_return=jnp.where(done > 0, 0.0, ep_return), noise=noise)
         return ts, {**episode, **metrics, "learned": learn.astype(jnp.float32)}
 
     def _learn(self, params, opt, buffer, key, updates):

@@ -96,6 +96,10 @@ class TrainConfig:
                                       "std, spread evenly over the envs from --expl-noise "
                                       "to this (FastTD3's mixed noise scales, fixed per env); "
                                       "default: every env at --expl-noise")
+    expl_noise_corr: float = _f(0.0, "td3/ddpg: correlation of each env's exploration noise "
+                                "from one control step to the next (an AR(1), i.e. discrete "
+                                "Ornstein-Uhlenbeck, process whose stationary std is the "
+                                "Gaussian's); default 0: independent draws, as TD3")
     alpha_lr: float = _f(3e-4, "sac: learning rate of the entropy temperature")
     init_alpha: float = _f(0.1, "sac: initial entropy temperature")
     target_entropy: float = _f(-3.0, "sac: target entropy")
@@ -165,6 +169,12 @@ class TrainConfig:
         return self.burn_in + self.seq_len + self.n_step - 1
 
     @property
+    def correlated_noise(self) -> bool:
+        """Whether acting keeps an exploration-noise state per env (td3/ddpg with
+        `expl_noise_corr` > 0; the TrainingState's `noise`)."""
+        return self.algo != "sac" and self.expl_noise_corr > 0
+
+    @property
     def relabels(self) -> bool:
         """Whether replayed sequences are hindsight-relabelled (uavjax.agents.her)."""
         return self.her_ratio > 0
@@ -212,6 +222,8 @@ class TrainConfig:
         if self.expl_noise_max is not None and not self.expl_noise_max >= self.expl_noise:
             raise ValueError(f"expl_noise_max ({self.expl_noise_max!r}) must be at least "
                              f"expl_noise ({self.expl_noise!r})")
+        if not 0 <= self.expl_noise_corr < 1:
+            raise ValueError(f"expl_noise_corr must be in [0, 1), got {self.expl_noise_corr!r}")
         if self.matmul_dtype not in MATMUL_DTYPES:
             raise ValueError(f"unknown matmul dtype {self.matmul_dtype!r}: choose one of "
                              f"{MATMUL_DTYPES}")
