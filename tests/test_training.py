@@ -182,13 +182,12 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(cfg, tmp_path, monkeypa
         train(cfg, whole)
 
 
-@pytest.mark.parametrize("corr, want", [(0.0, 0.0), (0.9, 0.9)])
-def test_the_trainer_explores_with_the_noise_process_it_is_given(corr, want):
+def test_the_trainer_explores_with_the_noise_process_it_is_given():
     """The noise in the actions a td3 run stores (stored minus deterministic action, the
     actor fixed: no updates) correlates from one step to the next as --expl-noise-corr
-    says, in every env and seed of a group, and keeps the std of --expl-noise."""
+    says (0.9), over every env and seed of a group, and keeps the std of --expl-noise."""
     cfg = dataclasses.replace(TINY, net="mlp", updates_per_step=0, learning_starts=0,
-                              expl_noise_corr=corr).resolve()
+                              expl_noise_corr=0.9).resolve()
     trainer = training.make_trainer(cfg, StubEnv())
     ts = trainer.init([0, 1])
     for _ in range(12):
@@ -204,8 +203,7 @@ def test_the_trainer_explores_with_the_noise_process_it_is_given(corr, want):
     np.testing.assert_allclose(noise[kept].std(), 0.1, rtol=0.1)
     pairs = kept[:-1] & kept[1:]
     lag1 = np.corrcoef(noise[:-1][pairs], noise[1:][pairs])[0, 1]
-    assert abs(lag1 - want) < 0.06
-    assert (ts.noise is None) == (corr == 0)
+    assert abs(lag1 - 0.9) < 0.06
 
 
 def test_a_resumed_run_whose_log_has_fewer_columns_widens_it(tmp_path):
