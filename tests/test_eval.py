@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import eval as eval_py
+from test_cli import one_line_exit_2
 from stub_env import CONFIG as STUB
 from stub_env import StubEnv
 import uavjax.envs as envs
@@ -456,3 +457,32 @@ def test_mission_clearance_reports_every_collision_of_the_evaluation(tmp_path, c
     r = protocol.evaluate(env, 3, 0, load_policy(run), run)  # the same trials (cached rollout)
     assert f"(step 1600): success {100 * r.metrics['success']:.0f} %" in printed
     assert printed.count("collision on leg") == r.metrics["n_collision"] > 0
+
+
+@pytest.mark.slow
+def test_action_stats_of_a_constant_policy(tmp_path, capsys):
+    """examples/action_stats.py on an actor whose output is fixed (zero weights, the last
+    bias at artanh of (0.5, -0.999, 0.999)): means those, no spread, the saturated
+    entries counted at their bound; a missing run is one line, exit 2."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("action_stats", "examples/action_stats.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    cfg = TrainConfig(algo="td3", net="mlp", mlp_hidden=8, env=EnvConfig(scenario=1)).resolve()
+    params, _ = make_agent(cfg).init(jax.random.PRNGKey(0))
+    actor = jax.tree.map(np.zeros_like, params.actor)
+    last = sorted(actor["params"])[-1]
+    actor["params"][last]["bias"] = np.arctanh(np.array([0.5, -0.999, 0.999], np.float32))
+    run = tmp_path / "run"
+    checkpoint.save(run, 1600, {"unused": np.zeros(1)}, actor, cfg)
+    checkpoint.write_config_json(run, cfg)
+    assert example.main(["--run-dir", str(run), "--episodes", "4", "--steps", "30"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith(f"{run} (step 1600): 120 steps of 4 episodes")
+    assert lines[1].split() == ["forward", "mean", "+0.50", "std", "0.00", "at", "-1", "0.00",
+                                "at", "+1", "0.00"]
+    assert lines[2].split()[2:5] == ["-1.00", "std", "0.00"] and lines[2].split()[7] == "1.00"
+    assert lines[3].split()[2:5] == ["+1.00", "std", "0.00"] and lines[3].split()[10] == "1.00"
+    assert "run directory not found" in one_line_exit_2(
+        example.main, ["--run-dir", str(tmp_path / "none")], capsys)

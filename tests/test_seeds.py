@@ -174,7 +174,7 @@ def test_the_policy_delay_updates_as_a_reference_loop_does(updates_per_step):
     """TD3 (delay 2): `_learn`'s updates of two seeds, one `cond` per update, against a
     reference loop that runs the actor and target step after even critic updates (with 3
     per env step, from an odd counter)."""
-    cfg = dataclasses.replace(TINY, algo="td3", updates_per_step=updates_per_step,
+    cfg = dataclasses.replace(TINY, algo="td3", net="mlp", updates_per_step=updates_per_step,
                               learning_starts=0).resolve()
     trainer = training.make_trainer(cfg, StubEnv(cfg.env))
     agent = trainer.agent
