@@ -264,6 +264,31 @@ def test_td3_actor_loss_computes_q1_alone(layer_norm):
     assert new < 0.7 * xla_flops(jax.grad(both_heads_loss), params.actor)
 
 
+@pytest.mark.parametrize("algo", ["td3", "ddpg"])
+def test_saturation_penalty_by_hand(algo):
+    """--preact-bound 1: the actor loss gains the batch mean of the squared pre-tanh excess
+    beyond +-1, summed over the commands (by hand on fixed outputs; and on an MLP actor's
+    outputs scaled up to saturate, against its loss without the option); none otherwise."""
+    agent = agent_for(algo, "mlp", preact_bound=1.0)
+    out = jnp.array([[2.5, -0.5, -3.0], [0.0, 1.0, 1.25]])
+    np.testing.assert_allclose(agent.saturation_penalty(out), (1.5 ** 2 + 2.0 ** 2 + 0.25 ** 2)
+                               / 2, rtol=1e-6)
+    plain = agent_for(algo, "mlp")
+    assert float(plain.saturation_penalty(out)) == 0.0
+    params, _ = agent.init(jax.random.PRNGKey(0))
+    actor = jax.tree.map(lambda x: 40.0 * x, params.actor)  # outputs well beyond +-1
+    seq = sequences(jax.random.PRNGKey(3), agent.config.batch_size, 1)
+    key = jax.random.PRNGKey(4)
+    loss = agent._actor_loss(actor, params, seq, key)[0]
+    base = plain._actor_loss(actor, params, seq, key)[0]
+    raw, _ = agent.actor.apply(actor, seq.obs[:, 0], ())
+    excess = np.maximum(np.abs(np.asarray(raw)) - 1.0, 0.0)
+    assert excess.max() > 1.0
+    np.testing.assert_allclose(loss - base, np.mean(np.sum(excess ** 2, axis=-1)), rtol=1e-4)
+    with pytest.raises(ValueError, match="preact_bound must be positive"):
+        TrainConfig(algo=algo, preact_bound=0.0).resolve()
+
+
 def test_critic_layer_norm_by_hand():
     """`critic_layer_norm`: each hidden layer is Dense -> LayerNorm -> ReLU, against numpy."""
     agent = agent_for("td3", "lstm", critic_layer_norm=True)

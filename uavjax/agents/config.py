@@ -100,6 +100,11 @@ class TrainConfig:
                                 "from one control step to the next (an AR(1), i.e. discrete "
                                 "Ornstein-Uhlenbeck, process whose stationary std is the "
                                 "Gaussian's); default 0: independent draws, as TD3")
+    preact_bound: float | None = _f(None, "td3/ddpg: add to the actor loss the mean square of "
+                                    "its pre-tanh outputs beyond +-this, so that no command "
+                                    "stays saturated where tanh's gradient vanishes (a stuck "
+                                    "3DDC-D seed held its forward command at -1, hovering); "
+                                    "default: no penalty, as TD3")
     alpha_lr: float = _f(3e-4, "sac: learning rate of the entropy temperature")
     init_alpha: float = _f(0.1, "sac: initial entropy temperature")
     target_entropy: float = _f(-3.0, "sac: target entropy")
@@ -222,6 +227,8 @@ class TrainConfig:
         if self.expl_noise_max is not None and not self.expl_noise_max >= self.expl_noise:
             raise ValueError(f"expl_noise_max ({self.expl_noise_max!r}) must be at least "
                              f"expl_noise ({self.expl_noise!r})")
+        if self.preact_bound is not None and not self.preact_bound > 0:
+            raise ValueError(f"preact_bound must be positive, got {self.preact_bound!r}")
         if not 0 <= self.expl_noise_corr < 1:
             raise ValueError(f"expl_noise_corr must be in [0, 1), got {self.expl_noise_corr!r}")
         if self.matmul_dtype not in MATMUL_DTYPES:

@@ -254,7 +254,16 @@ class Agent:
             alpha = jnp.exp(jax.lax.stop_gradient(params.log_alpha))
             return jnp.mean(alpha * log_prob - q), jax.lax.stop_gradient(log_prob)
         q = self.critic.apply(params.critic, train.obs, jnp.tanh(out), first=1)[..., 0]
-        return -jnp.mean(q), jnp.zeros(())
+        return -jnp.mean(q) + self.saturation_penalty(out), jnp.zeros(())
+
+    def saturation_penalty(self, out: jnp.ndarray) -> jnp.ndarray:
+        """td3/ddpg with `preact_bound` b: mean over the batch of the squared excess of the
+        pre-tanh outputs beyond +-b, summed over the 3 commands (0 without the option)."""
+        bound = self.config.preact_bound
+        if bound is None:
+            return jnp.zeros(())
+        excess = jnp.maximum(jnp.abs(out) - bound, 0.0)
+        return jnp.mean(jnp.sum(jnp.square(excess), axis=-1))
 
 
 def nstep_targets(seq: Transition, burn_in: int, seq_len: int, n: int, gamma: float):
