@@ -24,32 +24,23 @@ COMMANDS = ("forward", "climb", "yaw")
 def action_stats(policy, episodes: int, steps: int, seed: int) -> dict:
     """{"mean", "std", "low", "high"}: (3,) arrays over the live steps (low/high: the
     fraction below -0.99 / above 0.99), and the episodes' "success", "collision" and
-    "flying" fractions after `steps` steps."""
+    "flying" fractions after `steps` steps. The episodes are the evaluation's rollout
+    (uavjax.evaluation.make_rollout, which records the actions)."""
     import jax
 
-    from uavjax import envs
+    from uavjax import envs, evaluation, protocol
 
     env = envs.UAVNavEnv(policy.config.env)
-    reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
-    state = reset(jax.random.split(jax.random.PRNGKey(seed), episodes))
-    carry = policy.initial_carry((episodes,))
-    done = np.zeros(episodes, bool)
-    success, collision = np.zeros(episodes), np.zeros(episodes)
-    actions = []
-    for _ in range(steps):
-        action, carry = policy(state.obs, carry)
-        actions.append(np.asarray(action)[~done])
-        state = step(state, action)
-        ended = ~done & (np.asarray(state.done) > 0)
-        success += ended * np.asarray(state.metrics["success"])
-        collision += ended * np.asarray(state.metrics["collision"])
-        done |= ended
-        if done.all():
-            break
-    a = np.concatenate(actions)
+    fn, init = protocol.rollout_policy(env, policy)
+    rollout = jax.jit(evaluation.make_rollout(env, fn, init, episodes, max_steps=steps,
+                                              record=True))
+    s = jax.device_get(rollout(policy.params, jax.random.PRNGKey(seed)))
+    a = np.asarray(s.actions).reshape(-1, env.action_size)
+    a = a[~np.isnan(a[:, 0])]  # the steps of the episodes still flying
     return {"mean": a.mean(0), "std": a.std(0), "low": (a < -0.99).mean(0),
-            "high": (a > 0.99).mean(0), "success": success.mean(),
-            "collision": collision.mean(), "flying": 1.0 - done.mean(), "live_steps": len(a)}
+            "high": (a > 0.99).mean(0), "success": float(np.mean(s.success > 0)),
+            "collision": float(np.mean(s.collision > 0)), "flying": float(np.mean(s.timeout)),
+            "live_steps": len(a)}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -43,6 +43,37 @@ def read_csv(path):
         return list(csv.DictReader(f))
 
 
+def test_a_recorded_rollout_keeps_each_episodes_actions_and_path_until_its_end():
+    """make_rollout(record=True) in the stub (a point that moves by its action): the action
+    of step t is the policy's (t / 100 forward, episode i climbing at (i + 1) / 5) while the
+    episode flies, NaN after its end (the ceiling, reached at a step of its own); the path
+    moves by it."""
+    import jax.numpy as jnp
+
+    from uavjax import evaluation
+
+    env = StubEnv(STUB)
+
+    climb = (np.arange(5) + 1) / 5
+
+    def policy(params, state, t):  # the carry counts the steps
+        return jnp.stack([t / 100, 0 * t, jnp.asarray(climb, jnp.float32)], -1), t + 1
+
+    rollout = jax.jit(evaluation.make_rollout(env, policy, lambda shape: jnp.zeros(shape),
+                                              num_episodes=5, max_steps=60, record=True))
+    s = jax.device_get(rollout(None, jax.random.PRNGKey(0)))
+    assert s.actions.shape == (60, 5, 3) and s.path.shape == (61, 5, 3)
+    assert np.all(s.steps < 60) and len(set(s.steps.tolist())) > 1  # ended apart
+    for i, n in enumerate(s.steps):
+        t = np.arange(n)
+        np.testing.assert_allclose(s.actions[:n, i], np.stack(
+            [t / 100, 0 * t, climb[i] + 0 * t], -1), rtol=1e-6)
+        assert np.isnan(s.actions[n:, i]).all() and np.isnan(s.path[n + 1:, i]).all()
+        step = np.diff(s.path[:n + 1, i], axis=0)
+        np.testing.assert_allclose(step, s.actions[:n, i] * STUB.max_speed * STUB.ctrl_dt * 4,
+                                   rtol=1e-4, atol=1e-6)
+
+
 def test_protocol_metrics_files_and_figure_agree_trial_by_trial(tmp_path):
     run = fake_run(tmp_path / "run", env=STUB)
     policy = load_policy(run)
