@@ -14,7 +14,8 @@ converted by jax2onnx with a dynamic batch dimension "batch":
 The observation layout, the action's meaning and the run's approach are in the model's
 metadata (`metadata_props`). The model's matmuls are float32 also for a run trained with
 `--matmul-dtype bfloat16` (an MLP actor's JAX policy then rounds its matmul operands to
-bfloat16; the two differ by about 1e-3 in the action). Needs the `export` extra: `pip install -e ".[export]"`.
+bfloat16; the two differ by about 1e-3 in the action). Needs the `export` extra:
+`pip install -e ".[export]"`.
 """
 
 from __future__ import annotations
