@@ -5,7 +5,8 @@ Approaches: --algo td3 (3DDC-D, LSTM actor), --algo sac (3DDC-S, LSTM actor),
 name. Every field of the config tree (uavjax.agents.config.TrainConfig and its EnvConfig)
 is an option. Writes RUN_DIR/{config.json, progress.csv, episodes.csv, tb/, checkpoints/};
 --resume RUN_DIR continues a run from its last checkpoint; Ctrl-C (SIGINT) or SIGTERM (`kill`,
-a scheduler's stop) ends a run with the command that continues it.
+a scheduler's stop) ends a run with the command that continues it (SIGTERM once every seed
+holds the checkpoint being written).
 
 --seeds 0,1,2 trains one independent agent per seed in one process (vmapped), each into
 its own run directory RUN_DIR/seed<S>/; --resume RUN_DIR resumes all of them.
@@ -36,7 +37,8 @@ def _on_sigterm(signum, frame):
 
     training.STOP.set()  # the loop stops before its next chunk if the raise below is lost
     # (in a finaliser such as jax's gc callback; _train keeps Python from printing it there)
-    raise training.Stopped
+    if not training.SAVING.is_set():  # else once every seed's checkpoint of the step is written
+        raise training.Stopped
 
 
 def _parser() -> tuple[cli.Parser, list[str]]:

@@ -2,8 +2,10 @@
 interface, observation layout, metrics and info, at almost no cost to compile or run.
 
 A point drone moves by its command each control period (no physics, no lidar: the lidar
-slots read the distances to the four walls); it arrives within `arrival_radius` of its
-target and collides outside the arena or the altitude limits, with the env's rewards.
+slots read the distances to the four walls); its target is within 1.5 m of the start on
+each axis (within `target_xy_range` in x and y where that is less); it arrives within
+`arrival_radius` of its target and collides outside the arena or the altitude limits, with
+the env's rewards.
 """
 
 from __future__ import annotations
@@ -58,7 +60,11 @@ class StubEnv(Env):
     def reset(self, rng: jax.Array) -> State:
         rng, key = jax.random.split(rng)
         start = jnp.asarray(self.config.start, jnp.float32)
-        target = start + jax.random.uniform(key, (3,), minval=-1.5, maxval=1.5)
+        # within 1.5 m of the start on each axis; nearer in x, y where target_xy_range is
+        # (the factor is exactly 1 otherwise)
+        near = min(1.0, self.config.target_xy_range / 1.5)
+        target = start + jax.random.uniform(key, (3,), minval=-1.5, maxval=1.5) * jnp.array(
+            [near, near, 1.0])
         zero = jnp.zeros(())
         metrics = {"reward/arrival": zero, "reward/collision": zero, "success": zero,
                    "collision": zero, "arrivals": zero,

@@ -53,6 +53,8 @@ def one_line_exit_2(main, args, capsys) -> str:
     (["--her-ratio", "1.5"], "her_ratio must be in [0, 1], got 1.5"),
     (["--her-ratio", "0.5", "--task", "waypoint"], "hindsight relabelling (her_ratio > 0) needs"),
     (["--her-ratio", "0.5", "--her-horizon", "0"], "her_horizon must be a positive integer"),
+    (["--curriculum-steps", "-1"], "curriculum_steps must be a non-negative integer"),
+    (["--curriculum-xy-range", "0"], "curriculum_xy_range must be positive, got 0.0"),
     (["--resume", "no/such/run"], "run directory not found"),
     (["--init-from", "no/such/run"], "cannot start from no/such/run: run directory not found"),
     (["--run-dir", "README.md/run"], "README.md is a file, not a folder"),

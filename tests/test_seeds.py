@@ -5,6 +5,8 @@ resumes all its seeds, also after a kill between two seeds' checkpoint writes; t
 
 import csv
 import dataclasses
+import os
+import signal
 
 import jax
 import numpy as np
@@ -67,7 +69,8 @@ def test_seed_k_of_a_group_starts_as_the_one_seed_run_and_follows_it():
 
 
 @pytest.mark.slow
-def test_group_writes_a_normal_run_per_seed_and_resumes_after_a_kill(tmp_path, monkeypatch):
+def test_group_writes_a_normal_run_per_seed_and_resumes_after_a_kill(tmp_path, monkeypatch,
+                                                                     capsys):
     import uavjax
 
     whole, killed = tmp_path / "whole", tmp_path / "killed"
@@ -101,6 +104,12 @@ def test_group_writes_a_normal_run_per_seed_and_resumes_after_a_kill(tmp_path, m
     latest = [checkpoint.latest_step(training.seed_dir(killed, s)) for s in SEEDS]
     assert latest == [second, first, first]  # the seeds' checkpoints disagree
 
+    # Fine-tuning from that group starts every seed at the step all of them hold.
+    group(dataclasses.replace(TINY, init_from=str(killed), total_steps=first), tmp_path / "ft")
+    notes = [line for line in capsys.readouterr().err.splitlines() if "starts from" in line]
+    assert notes == [f"note: seed {s} starts from the learner of "
+                     f"{training.seed_dir(killed, s)} at step {first}" for s in SEEDS]
+
     group(TINY, killed, resume=True)
     for s in SEEDS:
         a, b = training.seed_dir(whole, s), training.seed_dir(killed, s)
@@ -111,6 +120,42 @@ def test_group_writes_a_normal_run_per_seed_and_resumes_after_a_kill(tmp_path, m
         for x, y in zip(jax.tree.leaves(checkpoint.restore_state(a, template)[1]),
                         jax.tree.leaves(checkpoint.restore_state(b, template)[1])):
             np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.slow
+def test_a_sigterm_while_a_group_saves_stops_once_every_seed_holds_the_step(tmp_path,
+                                                                           monkeypatch):
+    """train.py's SIGTERM handler, run between two seeds' checkpoints of a step (as a `kill`
+    may land), lets the other seeds' checkpoints of that step be written, then stops the
+    group before its next chunk; the group resumes to the end."""
+    real_save = checkpoint.save
+    saves = []
+
+    def save_then_kill(run_dir, step, *args, **kw):
+        saves.append(step)
+        if len(saves) == 2:  # after the first seed's checkpoint of the first step
+            os.kill(os.getpid(), signal.SIGTERM)
+        real_save(run_dir, step, *args, **kw)
+
+    previous = signal.signal(signal.SIGTERM, train_py._on_sigterm)
+    monkeypatch.setattr(checkpoint, "save", save_then_kill)
+    try:
+        with pytest.raises(training.Stopped):
+            group(TINY, tmp_path / "g")
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        training.STOP.clear()
+        monkeypatch.setattr(checkpoint, "save", real_save)
+    first = TINY.eval_every
+    assert saves == [first] * len(SEEDS)  # every seed's, and no chunk after them
+    for s in SEEDS:
+        run = training.seed_dir(tmp_path / "g", s)
+        assert checkpoint.latest_step(run) == first
+        assert rows(run / "progress.csv")[-1]["step"] == str(first)
+    assert not training.SAVING.is_set()
+    group(TINY, tmp_path / "g", resume=True)
+    assert [checkpoint.latest_step(training.seed_dir(tmp_path / "g", s)) for s in SEEDS] == \
+        [TINY.total_steps] * len(SEEDS)
 
 
 @pytest.mark.slow

@@ -122,6 +122,44 @@ def test_same_seed_same_run_other_seed_other_run(tmp_path):
     assert "episodes.csv differs" in reliability._same_run(tmp_path / "a", tmp_path / "c")
 
 
+@pytest.mark.slow
+def test_a_curriculum_draws_its_first_targets_nearer_and_evaluates_the_task(tmp_path):
+    """--curriculum-steps 256 --curriculum-xy-range 0.15 in the stub (targets within 1.5 m
+    of the start per axis, within 0.15 m in x, y for the curriculum; episodes of 20 steps,
+    so every env starts an episode in each 256-transition stage): at the checkpoint of 256
+    every env's target is near, at 512 they are over the whole range again; the
+    evaluations are those of the run without a curriculum (the same episodes, the task as
+    given), and the run resumes inside the curriculum as an uninterrupted one."""
+    cur = dataclasses.replace(TINY, curriculum_steps=256, curriculum_xy_range=0.15)
+    train(cur, tmp_path / "cur")
+    train(TINY, tmp_path / "plain")
+    template = training.seed_state(training.make_trainer(TINY.resolve(), StubEnv()).init(),
+                                   0).replace(buffer=None)  # (only the latest keeps it)
+
+    def target_offsets(run, step):
+        state = checkpoint.restore_state(run, template, step=step)[1]
+        return np.abs(np.asarray(state.env_state.info["target"])
+                      - np.asarray(STUB.start, np.float32))
+
+    near, far = target_offsets(tmp_path / "cur", 256), target_offsets(tmp_path / "cur", 512)
+    assert np.all(near[:, :2] <= 0.15 + 1e-6) and near[:, 2].max() > 0.15
+    assert far[:, :2].max() > 0.5
+    assert target_offsets(tmp_path / "plain", 256)[:, :2].max() > 0.5
+    cur_rows, plain_rows = read_rows(tmp_path / "cur" / "progress.csv"), \
+        read_rows(tmp_path / "plain" / "progress.csv")
+    assert [r["eval_target_distance"] for r in cur_rows] == \
+        [r["eval_target_distance"] for r in plain_rows]
+    assert cur_rows != plain_rows  # it trained on other episodes
+    # Stopped at 128 (inside the curriculum) and resumed: the same run.
+    train(dataclasses.replace(cur, total_steps=128, eval_every=128), tmp_path / "part")
+    train(dataclasses.replace(cur, eval_every=128), tmp_path / "part", resume=True)
+    train(dataclasses.replace(cur, eval_every=128), tmp_path / "whole")
+    assert read_rows(tmp_path / "part" / "progress.csv") == \
+        read_rows(tmp_path / "whole" / "progress.csv")
+    assert read_rows(tmp_path / "part" / "episodes.csv") == \
+        read_rows(tmp_path / "whole" / "episodes.csv")
+
+
 def test_a_stop_request_stops_before_the_next_chunk(tmp_path, monkeypatch):
     """training.STOP (set by train.py's SIGTERM handler, whose own raise can be lost in a
     callback) stops the loop after the checkpoint being written, and the run resumes."""

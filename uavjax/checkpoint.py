@@ -292,13 +292,15 @@ def check_learner_source(run_dir: str | Path, wanted: TrainConfig) -> None:
                                   f"(give {flag})")
 
 
-def restore_learner(run_dir: str | Path, template: Any) -> tuple[int, Any]:
-    """(step, learner) of the run's latest checkpoint, `template` being {"params": ...,
-    "opt": ...} of a fresh TrainingState; every leaf must be there, of its shape."""
+def restore_learner(run_dir: str | Path, template: Any,
+                    step: int | None = None) -> tuple[int, Any]:
+    """(step, learner) of the run's checkpoint `step` (default the latest), `template` being
+    {"params": ..., "opt": ...} of a fresh TrainingState; every leaf must be there, of its
+    shape."""
     def missing(line: str):
         raise CheckpointError(f"cannot start from {run_dir}: {line}")
 
-    return restore_state(run_dir, template, report=missing)
+    return restore_state(run_dir, template, report=missing, step=step)
 
 
 def restore_policy(run_dir: str | Path, template: Any, step: int | None = None) -> Any:

@@ -247,6 +247,12 @@ class Trainer:
         return params, opt, updates, metrics
 
 
+SAVING = threading.Event()
+"""Set while the seeds' evaluation rows and checkpoints of one step are written: train.py's
+SIGTERM handler then only sets STOP, so that a `kill` stops the run once every seed holds
+the step (a stop between two seeds' checkpoints leaves one seed ahead of the others, which
+`--resume` discards)."""
+
 STOP = threading.Event()
 """Set to stop training before its next chunk (train.py's SIGTERM handler sets it: an
 exception that a signal handler raises is lost where it lands in a callback such as jax's
@@ -281,12 +287,15 @@ def make_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None,
 def shared_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None,
                    devices: int | None = None) -> Trainer:
     """The Trainer that `train` and `train_group` use for `config` (resolved), kept per
-    config less its seed, length, evaluation period, init_from and keep_checkpoints (the
-    trainer takes the seed as an argument; the others belong to the Python loop, the
-    initial state and the checkpoints): runs of one shape in one process (a resume, other
+    config less its seed, length, evaluation period, init_from, keep_checkpoints and
+    curriculum (the trainer takes the seed as an argument; the others belong to the Python
+    loop, the initial state and the checkpoints): runs of one shape in one process (a resume, other
     seeds, the tests) compile once."""
     return _trainer(dataclasses.replace(config, seed=0, total_steps=1, eval_every=1,
-                                        init_from=None, keep_checkpoints=False), env, devices)
+                                        init_from=None, keep_checkpoints=False,
+                                        curriculum_steps=0,
+                                        curriculum_xy_range=TrainConfig.curriculum_xy_range),
+                    env, devices)
 
 
 @functools.lru_cache(maxsize=8)
@@ -367,7 +376,11 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
             raise checkpoint.CheckpointError(f"run directory {run_dir} is unusable "
                                              f"({err.strerror})") from None
     trainer = shared_trainer(cfg, env, devices)
-    ts = trainer.init(seeds)
+    # The curriculum's first stage: chunks of the same state in envs of nearer targets (an
+    # episode under way when it ends keeps its target), evaluated as the rest.
+    stage = None if cfg.curriculum is None else shared_trainer(
+        cfg.curriculum, None if env is None else type(env)(cfg.curriculum.env), devices)
+    ts = (stage or trainer).init(seeds)  # (the same params, buffer and keys either way)
     eval_keys = trainer.eval_keys(seeds)
     if sources:
         ts = sharding.place_state(trainer.mesh, _init_learners(sources, seeds, ts))
@@ -417,10 +430,11 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
             if STOP.is_set():
                 raise Stopped
             tic = time.time()
-            ts, out = trainer.chunk(ts)
-            out = sharding.fetch(out)
             first_step = chunk * cfg.steps_per_chunk
             step = first_step + cfg.steps_per_chunk
+            near = stage is not None and first_step < cfg.curriculum_steps
+            ts, out = (stage if near else trainer).chunk(ts)
+            out = sharding.fetch(out)
             bad = [s for s, ok in zip(seeds, out["finite"]) if not ok]
             if bad:
                 where = ", ".join(f"step {checkpoint.latest_step(d)} in {d}" for d in run_dirs)
@@ -444,12 +458,17 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
                            "env_nonfinite": int(np.sum(out["nonfinite"][:, k])),
                            **{key: float(out[key][k]) for key in LOSSES}}
                           for k in range(len(seeds))]
-                last = evaluate(step, extras)
-                for k, (c, run_dir) in enumerate(zip(configs, run_dirs)):
-                    state = seed_state(ts, k)
-                    checkpoint.save(run_dir, step, state, state.params.actor, c, prune=False)
-                for run_dir in run_dirs:  # every seed holds `step` now
-                    checkpoint.prune_buffers(run_dir, step)
+                SAVING.set()
+                try:
+                    last = evaluate(step, extras)
+                    for k, (c, run_dir) in enumerate(zip(configs, run_dirs)):
+                        state = seed_state(ts, k)
+                        checkpoint.save(run_dir, step, state, state.params.actor, c,
+                                        prune=False)
+                    for run_dir in run_dirs:  # every seed holds `step` now
+                        checkpoint.prune_buffers(run_dir, step)
+                finally:
+                    SAVING.clear()
     finally:
         bar.close()
         for log in logs:
@@ -475,12 +494,16 @@ def learner_sources(cfg: TrainConfig, seeds: Sequence[int]) -> list[Path]:
 
 
 def _init_learners(sources: list[Path], seeds: list[int], ts: TrainingState) -> TrainingState:
-    """`ts` with every seed's params and optimiser states from its source's checkpoint."""
+    """`ts` with every seed's params and optimiser states from its source's checkpoint: of a
+    group, the newest step that all its seeds hold (as `--resume` takes; a group killed
+    between two seeds' checkpoints has a seed one step ahead)."""
+    held = [checkpoint.latest_step(run) for run in sources]
+    common = None if None in held else min(held)  # None: restore_learner says what is missing
     states = []
     for k, (seed, run) in enumerate(zip(seeds, sources)):
         state = seed_state(ts, k)
         step, learner = checkpoint.restore_learner(run, {"params": state.params,
-                                                         "opt": state.opt})
+                                                         "opt": state.opt}, step=common)
         print(f"note: seed {seed} starts from the learner of {run} at step {step}",
               file=sys.stderr)
         states.append(state.replace(**learner))

@@ -66,6 +66,13 @@ class TrainConfig:
                           "most this many steps after a sequence's last step")
 
     env: EnvConfig = _f(EnvConfig(), "the environment trained in")
+    curriculum_steps: int = _f(0, "a curriculum of target distance: the first this many "
+                               "transitions are trained with the navigation targets drawn "
+                               "within --curriculum-xy-range (x and y) instead of "
+                               "--target-xy-range, the rest with the env as given (the "
+                               "evaluation always flies the env as given); 0 = none")
+    curriculum_xy_range: float = _f(2.0, "curriculum: the x-y target range (m) of its first "
+                                    "--curriculum-steps transitions")
 
     # Sizes.
     seed: int = _f(0, "seed of everything (same seed, same numbers on CPU)")
@@ -191,6 +198,15 @@ class TrainConfig:
         return self.sample_length + (self.her_horizon if self.relabels else 0)
 
     @property
+    def curriculum(self) -> "TrainConfig | None":
+        """The config of the curriculum's first stage (its env's targets within
+        `curriculum_xy_range`), or None without a curriculum."""
+        if not self.curriculum_steps:
+            return None
+        env = dataclasses.replace(self.env, target_xy_range=self.curriculum_xy_range)
+        return dataclasses.replace(self, env=env, curriculum_steps=0)
+
+    @property
     def steps_per_chunk(self) -> int:
         return self.num_envs * self.chunk_steps
 
@@ -210,11 +226,11 @@ class TrainConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value <= 0:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        for name in ("updates_per_step", "learning_starts", "burn_in"):
+        for name in ("updates_per_step", "learning_starts", "burn_in", "curriculum_steps"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 0:
                 raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
-        for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha"):
+        for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "curriculum_xy_range"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
         if not 0 <= self.gamma < 1:
