@@ -380,7 +380,8 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
     # episode under way when it ends keeps its target), evaluated as the rest.
     stage = None if cfg.curriculum is None else shared_trainer(
         cfg.curriculum, None if env is None else type(env)(cfg.curriculum.env), devices)
-    ts = (stage or trainer).init(seeds)  # (the same params, buffer and keys either way)
+    # (the first episodes' targets are the curriculum's; params, buffer and keys the same)
+    ts = (trainer if stage is None else stage).init(seeds)
     eval_keys = trainer.eval_keys(seeds)
     if sources:
         ts = sharding.place_state(trainer.mesh, _init_learners(sources, seeds, ts))
