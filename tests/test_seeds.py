@@ -1,7 +1,8 @@
 """The seed axis (training.train_group, `train.py --seeds`): seed k of a group starts where
 the one-seed run of seed k starts and follows it as far as floating point allows; a group
-resumes all its seeds, also after a kill between two seeds' checkpoint writes; train.py
---seeds end to end. In the stub env."""
+resumes all its seeds, also after a kill between two seeds' checkpoint writes (a SIGTERM
+there waits for the other seeds' checkpoints; --init-from such a group takes the step all
+seeds hold); train.py --seeds end to end. In the stub env."""
 
 import csv
 import dataclasses
