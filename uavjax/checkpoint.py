@@ -29,7 +29,7 @@ import os
 import re
 import shutil
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import jax
 import numpy as np
@@ -85,6 +85,14 @@ def latest_step(run_dir: str | Path) -> int | None:
     """The step of the run's latest complete checkpoint (None: none)."""
     steps = all_steps(run_dir)
     return steps[-1] if steps else None
+
+
+def common_step(run_dirs: Sequence[str | Path]) -> int | None:
+    """The newest step that every run of `run_dirs` (a group's seeds) has reached, where a
+    group resumes and fine-tunes from: a group stopped between two seeds' checkpoints has a
+    seed one step ahead. None if a run holds no checkpoint."""
+    held = [latest_step(d) for d in run_dirs]
+    return None if None in held else min(held)
 
 
 def all_steps(run_dir: str | Path) -> list[int]:

@@ -289,8 +289,8 @@ def shared_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None,
     """The Trainer that `train` and `train_group` use for `config` (resolved), kept per
     config less its seed, length, evaluation period, init_from, keep_checkpoints and
     curriculum (the trainer takes the seed as an argument; the others belong to the Python
-    loop, the initial state and the checkpoints): runs of one shape in one process (a resume, other
-    seeds, the tests) compile once."""
+    loop, the initial state and the checkpoints): runs of one shape in one process (a
+    resume, other seeds, the tests) compile once."""
     return _trainer(dataclasses.replace(config, seed=0, total_steps=1, eval_every=1,
                                         init_from=None, keep_checkpoints=False,
                                         curriculum_steps=0,
@@ -361,7 +361,7 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
     if resume:
         for c, run_dir in zip(configs, run_dirs):
             checkpoint.check_compatible(checkpoint.read_config(run_dir), c, run_dir)
-        resume_step = min(checkpoint.latest_step(d) for d in run_dirs)
+        resume_step = checkpoint.common_step(run_dirs)
     else:
         for run_dir in run_dirs:
             if checkpoint.latest_step(run_dir) is not None:
@@ -498,8 +498,7 @@ def _init_learners(sources: list[Path], seeds: list[int], ts: TrainingState) -> 
     """`ts` with every seed's params and optimiser states from its source's checkpoint: of a
     group, the newest step that all its seeds hold (as `--resume` takes; a group killed
     between two seeds' checkpoints has a seed one step ahead)."""
-    held = [checkpoint.latest_step(run) for run in sources]
-    common = None if None in held else min(held)  # None: restore_learner says what is missing
+    common = checkpoint.common_step(sources)  # None: restore_learner says what is missing
     states = []
     for k, (seed, run) in enumerate(zip(seeds, sources)):
         state = seed_state(ts, k)
