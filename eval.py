@@ -34,6 +34,10 @@ same held-out worlds and writes held-out.md (their table; a group's folder gives
 seed and a line over the seeds), results.json, trials/, the maps of the first trials and
 success against the obstacle count (default runs/held-out).
 
+--blocked-targets P draws that fraction of one evaluation's navigation targets with an
+obstacle in the way (the straight line from the start passes within the collision range of
+a riser), a diagnostic of how well an agent detours; its outputs' stem ends in -blockedP.
+
 --choose flies each kept checkpoint of a run trained with --keep-checkpoints (the last
 --last of them) on a validation set of trials (--seed, default 1: never the protocol's seed 0)
 in three settings, the scenario-2 waypoint mission, scenario-2 navigation and held-out random
@@ -60,7 +64,8 @@ HELD_OUT = Path("runs") / "held-out"
 CHOSEN = "chosen"  # --step chosen: the checkpoint that the run's --choose chose
 # The environment options of an evaluation; every other EnvConfig field is the paper's (and
 # in random worlds the default layout family, from the held-out world ids).
-ENV_OPTIONS = ("scenario", "task", "wind", "episode_length", "num_pillars", "num_boxes")
+ENV_OPTIONS = ("scenario", "task", "wind", "episode_length", "num_pillars", "num_boxes",
+               "blocked_targets")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -117,6 +122,9 @@ def main(argv: list[str] | None = None) -> int:
         env["held_out_worlds"] = True  # never a layout that training could have drawn
     elif {"num_pillars", "num_boxes"} & set(env):
         cli.fail(parser.prog, "--num-pillars and --num-boxes go with --scenario random")
+    if "blocked_targets" in env and (args.choose or args.held_out or args.paper):
+        cli.fail(parser.prog, "--blocked-targets weights one evaluation's targets: drop "
+                              "--choose, --held-out and --paper")
     if args.last is not None and not args.choose:
         cli.fail(parser.prog, "--last goes with --choose")
     if args.choose:
@@ -258,6 +266,8 @@ def single(prog: str, args, env_fields: dict, run_dir: Path | None) -> int:
     fields = {"task": "nav"} | env_fields | {"scenario": scenario}
     approach = approach_of(policy.config) if policy else protocol.BUG2
     base = f"{approach}-s{scenario}-{fields['task']}-seed{args.seed}"
+    if fields.get("blocked_targets") is not None:
+        base += f"-blocked{fields['blocked_targets']:g}"
     fmt = _video_format(prog, args) if args.video else None
     plan = []  # (run, policy, output folder, stem, extension of the video)
     for seed, d in runs.items():

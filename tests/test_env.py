@@ -107,6 +107,58 @@ def test_targets_respect_the_sampling_rules(windy2):
     assert len(quadrants) == 4
 
 
+@pytest.mark.parametrize("target, blocked", [
+    ((4.0, 4.0), True),    # straight through the riser at (2, 2)
+    ((3.5, 2.5), True),    # passes 0.47 m from its centre: inside its 0.6 m radius
+    ((2.0, 4.0), True),    # 0.89 m from the centre: 0.29 m from the surface, < 0.5
+    ((3.0, 1.0), False),   # 1.26 m from the centre: 0.66 m from the surface
+    ((4.0, 0.0), False),   # between two risers, 1.4 m from each surface
+    ((1.0, 1.0), False),   # stops 0.81 m short of the surface (1.41 - 0.6)
+])
+def test_blocked_line_by_hand(windy2, target, blocked):
+    """Scenario 2's risers (radius 0.6 at (+-2, +-2)) against the 0.5 m collision range."""
+    start = jnp.array([0.0, 0.0, 2.5])
+    assert bool(windy2.env.is_blocked(start, jnp.array([*target, 2.0]))) == blocked
+
+
+def test_blocked_targets_weight_the_target_distribution():
+    """blocked_targets p: a fraction p of the targets blocked, the rest uniform (so
+    p + (1 - p) b blocked in all, b the uniform fraction), every sampling rule kept."""
+    start = jnp.array([0.0, 0.0, 2.5])
+    keys = jax.random.split(jax.random.PRNGKey(0), 4000)
+    fraction = {}
+    for p in (0.0, 0.5, 1.0):
+        env = envs.UAVNavEnv(envs.EnvConfig(scenario=2, wind=False, blocked_targets=p))
+        targets = jax.jit(jax.vmap(lambda k: env._sample_target(k, start)))(keys)
+        fraction[p] = float(jnp.mean(env.is_blocked(start, targets)))
+        t = np.asarray(targets)
+        assert not np.all(np.abs(np.abs(t[:, None, :2]) - 2.0) < 1.0, axis=-1).any()
+        assert np.all(np.linalg.norm(t - [0, 0, 2.5], axis=1) >= 1.0)
+    b = fraction[0.0]
+    assert 0.3 < b < 0.45  # about the corners behind the risers
+    assert fraction[1.0] > 0.998  # all but where none of the 32 candidates is blocked
+    assert abs(fraction[0.5] - (0.5 + 0.5 * b)) < 0.04  # 5 sigma at 4 000 draws
+    # The paper's distribution is untouched: the same targets as the default env.
+    default = envs.UAVNavEnv(envs.EnvConfig(scenario=2, wind=False))
+    zero = envs.UAVNavEnv(envs.EnvConfig(scenario=2, wind=False, blocked_targets=0.0))
+    np.testing.assert_array_equal(default._sample_target(keys[0], start),
+                                  zero._sample_target(keys[0], start))
+
+
+def test_blocked_targets_in_random_worlds():
+    """Blocked by each env's own layout: 17 % of uniform targets, 78 % at p = 1 (a layout
+    whose 32 candidates hold no blocked one keeps a uniform target)."""
+    fraction = []
+    for p in (0.0, 1.0):
+        env = envs.UAVNavEnv(envs.EnvConfig(scenario="random", wind=False,
+                                            num_pillars=(4, 8), blocked_targets=p))
+        states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(1), 256))
+        starts = jax.vmap(env.position)(states.data)
+        fraction.append(float(jnp.mean(jax.vmap(env.is_blocked)(
+            starts, states.info["target"], states.info["layout"]))))
+    assert fraction[0] < 0.3 and fraction[1] > 0.7, fraction
+
+
 def test_random_start_option():
     j = jitted(2, "nav", False, random_start=True)
     starts = [np.asarray(j.reset(jax.random.PRNGKey(k)).data.qpos[:4]) for k in range(5)]
@@ -122,6 +174,9 @@ def test_random_start_option():
     (dict(physics_dt=0.03), "whole multiple"),
     (dict(num_beams=0), "num_beams"),
     (dict(flying_speed=3), "unknown environment option"),
+    (dict(blocked_targets=1.5), "blocked_targets must be a fraction"),
+    (dict(scenario=1, blocked_targets=0.5), "blocked_targets needs obstacles"),
+    (dict(task="waypoint", blocked_targets=0.5), "blocked_targets needs obstacles"),
 ])
 def test_bad_arguments_are_clear_errors(kwargs, message):
     with pytest.raises(ValueError, match=message):

@@ -406,6 +406,36 @@ def test_evaluations_fly_the_papers_collision_range_whatever_the_run_trained_wit
     assert flown == [EnvConfig().collision_range] == [0.5]
 
 
+def test_blocked_targets_weight_one_evaluation_and_name_its_outputs(tmp_path, monkeypatch,
+                                                                    capsys):
+    """A run trained with blocked targets is evaluated on the paper's targets; given
+    --blocked-targets, an evaluation draws its own and its outputs' stem says so."""
+    run = fake_run(tmp_path / "run", env={"scenario": 2, "blocked_targets": 0.5})
+    flown, names = [], []
+
+    def record(prog, env, args, policy=None, run_dir=None):
+        flown.append(env.config.blocked_targets)
+        raise SystemExit(0)  # the env is what is checked, not the rollout
+
+    def new_output(prog, out, what, overwrite, files):
+        names.extend(files)
+
+    monkeypatch.setattr(eval_py, "_evaluate", record)
+    monkeypatch.setattr(eval_py.cli, "check_new_output", new_output)
+    for extra in ([], ["--blocked-targets", "1"]):
+        with pytest.raises(SystemExit):
+            eval_py.main(["--run-dir", str(run), "--out", str(tmp_path / "out"), *extra])
+    assert flown == [0.0, 1.0]
+    assert names[0] == "3DDC-D-s2-nav-seed0.json"
+    assert "3DDC-D-s2-nav-seed0-blocked1.json" in names
+    for mode in (["--paper"], ["--held-out"], ["--choose", "--seed", "1"]):
+        with pytest.raises(SystemExit) as exit_:
+            eval_py.main(["--run-dir", str(run), "--blocked-targets", "1", *mode])
+        assert exit_.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--blocked-targets weights one evaluation" in err[0], err
+
+
 @pytest.mark.parametrize("make, args, message", [
     (lambda d: fake_run(d, env={"num_beams": 10}), [],
      "takes observations of size 16, the evaluation env (scenario 1, nav) gives 26"),

@@ -13,6 +13,7 @@ import pytest
 
 import train as train_py
 import uavjax
+import uavjax.envs as envs
 from conftest import learning_config
 from test_cli import as_options, one_line_exit_2
 from stub_env import CONFIG as STUB
@@ -158,6 +159,17 @@ def test_a_curriculum_draws_its_first_targets_nearer_and_evaluates_the_task(tmp_
         read_rows(tmp_path / "whole" / "progress.csv")
     assert read_rows(tmp_path / "part" / "episodes.csv") == \
         read_rows(tmp_path / "whole" / "episodes.csv")
+
+
+def test_blocked_targets_weight_training_and_the_evaluation_flies_the_task():
+    """An env option of the training distribution: the periodic evaluation's env is the
+    run's without it."""
+    env = dataclasses.replace(envs.EnvConfig(), blocked_targets=0.5)
+    trainer = training.make_trainer(dataclasses.replace(TINY, env=env).resolve())
+    assert trainer.env.config.blocked_targets == 0.5
+    assert trainer.eval_env.config == dataclasses.replace(env, blocked_targets=0.0)
+    plain = training.make_trainer(TINY.resolve(), StubEnv())
+    assert plain.eval_env is plain.env
 
 
 def test_a_stop_request_stops_before_the_next_chunk(tmp_path, monkeypatch):

@@ -93,9 +93,14 @@ class Trainer:
                                   cfg.buffer_length)
         self.chunk = jax.jit(self._chunk, donate_argnums=0)
         self._init_jit = jax.jit(self._init)
-        # The periodic evaluation of every seed's actor on its own episode set.
+        # The periodic evaluation of every seed's actor on its own episode set, in the task's
+        # env: blocked_targets weights the training targets only.
+        self.eval_env = self.env
+        if getattr(getattr(self.env, "config", None), "blocked_targets", 0):
+            self.eval_env = type(self.env)(dataclasses.replace(self.env.config,
+                                                               blocked_targets=0.0))
         self.evaluate = jax.jit(jax.vmap(evaluation.make_rollout(
-            self.env, evaluation.on_obs(self.policy), self.agent.initial_carry,
+            self.eval_env, evaluation.on_obs(self.policy), self.agent.initial_carry,
             cfg.eval_episodes,
             constrain=sharding.episode_constraint(self.mesh, cfg.eval_episodes))))
 

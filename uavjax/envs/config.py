@@ -79,6 +79,11 @@ class EnvConfig:
                                     "riser centre are rejected (m)")
     start_clearance: float = option(1.0, "targets within this 3-D distance of the start are "
                                     "rejected (m)")
+    blocked_targets: float = option(0.0, "nav: the fraction of targets drawn blocked, i.e. "
+                                    "with an obstacle in the way: the straight x-y line "
+                                    "from the start passes within collision_range of an "
+                                    "obstacle (scenario 2 or random; paper: 0, uniform "
+                                    "targets; the trainer's evaluation flies 0)")
 
     # Random worlds (scenario "random"; mjcf/scenario_random.xml has the slots).
     num_pillars: tuple[int, int] = option((0, 8), "random worlds: pillars per layout, uniform "
@@ -168,6 +173,11 @@ class EnvConfig:
                 fail(f"{name} must satisfy 0 < lo <= hi <= 2 m, got {getattr(self, name)!r}")
         if not 0 <= self.riser_worlds <= 1:
             fail(f"riser_worlds must be a fraction in [0, 1], got {self.riser_worlds!r}")
+        if not 0 <= self.blocked_targets <= 1:
+            fail(f"blocked_targets must be a fraction in [0, 1], got {self.blocked_targets!r}")
+        if self.blocked_targets > 0 and (self.scenario == 1 or self.task != "nav"):
+            fail("blocked_targets needs obstacles and drawn targets: scenario 2 or random, "
+                 "task nav")
         if not 0 <= self.obstacle_clearance <= 3.0:
             fail(f"obstacle_clearance must be in [0, 3] m, got {self.obstacle_clearance!r}")
 

@@ -22,6 +22,8 @@ from uavjax.envs.config import RISER_CENTRES, WAYPOINTS, EnvConfig
 
 # Candidates drawn per rejection-sampled target; P(all rejected) < 1e-17.
 _CANDIDATES = 32
+# Points along a start-target segment where `blocked_targets` looks for an obstacle.
+_SEGMENT_POINTS = 32
 
 
 @struct.dataclass
@@ -205,12 +207,19 @@ class UAVNavEnv(brax_base.Env):
 
     def _sample_target(self, rng: jax.Array, start: jnp.ndarray, layout=None) -> jnp.ndarray:
         cfg = self.config
+        blocked = None
+        if cfg.blocked_targets > 0:  # (its own key: without it, the paper's numbers as before)
+            rng, k_blocked = jax.random.split(rng)
+            blocked = jax.random.uniform(k_blocked) < cfg.blocked_targets
         return self._rejection_sample(rng, cfg.target_xy_range, cfg.target_z_range, start,
-                                      layout)
+                                      layout, blocked)
 
-    def _rejection_sample(self, rng, xy_range, z_range, start, layout=None) -> jnp.ndarray:
+    def _rejection_sample(self, rng, xy_range, z_range, start, layout=None,
+                          blocked=None) -> jnp.ndarray:
         """A uniform point off the risers' squares (in a random world: at least
-        obstacle_clearance from every obstacle) and at least start_clearance from start."""
+        obstacle_clearance from every obstacle) and at least start_clearance from start;
+        where `blocked` (a traced bool) is true, one of those whose straight x-y line from
+        start is blocked (`is_blocked`) if any of the candidates is."""
         cfg = self.config
         k_xy, k_z = jax.random.split(rng)
         xy = jax.random.uniform(k_xy, (_CANDIDATES, 2), minval=-xy_range, maxval=xy_range)
@@ -225,7 +234,19 @@ class UAVNavEnv(brax_base.Env):
             ok = worlds.clearance(layout, xy) > cfg.obstacle_clearance
         if start is not None:
             ok &= jnp.linalg.norm(points - start, axis=1) >= cfg.start_clearance
+        if blocked is not None:
+            hard = ok & self.is_blocked(start, points, layout)
+            ok = jnp.where(blocked & jnp.any(hard), hard, ok)
         return points[jnp.argmax(ok)]
+
+    def is_blocked(self, start: jnp.ndarray, targets: jnp.ndarray, layout=None) -> jnp.ndarray:
+        """Whether the straight x-y line from `start` to each of `targets` (..., 3) passes
+        within collision_range of an obstacle's surface (scenario 2: the risers), i.e. a
+        straight flight would end in a collision: (...,) bool."""
+        layout = worlds.risers() if layout is None else layout
+        f = jnp.linspace(0.0, 1.0, _SEGMENT_POINTS)[:, None]
+        line = start[:2] + f * (targets[..., None, :2] - start[:2])  # (..., P, 2)
+        return jnp.min(worlds.clearance(layout, line), axis=-1) < self.config.collision_range
 
     # Step ---------------------------------------------------------------------------------
     def command(self, action: jnp.ndarray) -> jnp.ndarray:
