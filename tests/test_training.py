@@ -164,7 +164,7 @@ def test_a_curriculum_draws_its_first_targets_nearer_and_evaluates_the_task(tmp_
 def test_blocked_targets_weight_training_and_the_evaluation_flies_the_task():
     """An env option of the training distribution: the periodic evaluation's env is the
     run's without it."""
-    env = dataclasses.replace(envs.EnvConfig(), blocked_targets=0.5)
+    env = envs.EnvConfig(blocked_targets=0.5)
     trainer = training.make_trainer(dataclasses.replace(TINY, env=env).resolve())
     assert trainer.env.config.blocked_targets == 0.5
     assert trainer.eval_env.config == dataclasses.replace(env, blocked_targets=0.0)
