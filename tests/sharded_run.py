@@ -46,47 +46,60 @@ def compare(seeds, env, cfg, chunks, evaluate=True):
     return report
 
 
-def train_and_resume(env, cfg) -> dict:
-    """train() on one device against train() split over two, stopped halfway and resumed
-    (the restored state is placed on the mesh again): their progress.csv."""
+def rows(run_dir) -> list[dict]:
+    """progress.csv's step and evaluation columns (what float32 rounding leaves equal)."""
     import csv
-    import tempfile
+
+    with open(run_dir / "progress.csv") as f:
+        return [{k: r[k] for k in ("step", "eval_success", "eval_collision", "eval_timeout")}
+                for r in csv.DictReader(f)]
+
+
+def train_and_resume(env, cfg, root) -> dict:
+    """train() on one device against train() split over two, stopped halfway and resumed
+    (the restored state is placed on the mesh again); and root/one-half, a run the parent
+    process (one device) trained halfway, resumed here on two (1 -> 2). Leaves root/two,
+    half a run on two devices, for the parent to read and resume on one (2 -> 1). Their
+    progress.csv rows, and the action of root/one-half's policy read here."""
+    import shutil
     from pathlib import Path
 
-    def rows(run_dir):
-        with open(run_dir / "progress.csv") as f:
-            return [{k: v for k, v in r.items() if k not in ("wall_s", "steps_per_s")}
-                    for r in csv.DictReader(f)]
+    import uavjax
 
-    root = Path(tempfile.mkdtemp())
-    training.train(cfg, root / "one", progress=False, env=env, devices=1)
+    root = Path(root)
+    training.train(cfg, root / "ref", progress=False, env=env, devices=1)
     half = dataclasses.replace(cfg, total_steps=cfg.total_steps // 2)
     training.train(half, root / "two", progress=False, env=env, devices=2)
-    training.train(cfg, root / "two", resume=True, progress=False, env=env, devices=2)
-    one, two = rows(root / "one"), rows(root / "two")
-    success = [(a["eval_success"], b["eval_success"]) for a, b in zip(one, two)]
-    return {"rows": [len(one), len(two)], "eval_success": success,
-            "steps": [r["step"] for r in two]}
+    shutil.copytree(root / "two", root / "two-resumed")
+    training.train(cfg, root / "two-resumed", resume=True, progress=False, env=env, devices=2)
+    policy = uavjax.load_policy(root / "one-half")  # a one-device checkpoint, read on two
+    action, _ = policy(np.full((1, policy.obs_size), 0.5, np.float32))
+    training.train(cfg, root / "one-half", resume=True, progress=False, env=env, devices=2)
+    return {"ref": rows(root / "ref"), "two": rows(root / "two-resumed"),
+            "one_half": rows(root / "one-half"), "one_half_action": np.asarray(action).tolist()}
 
 
 def main(parts: list[str]) -> None:
-    """`parts`: "stub" and/or "real" (one process for both: one JAX start, one import)."""
+    """`parts`: "stub", "real" and "port ROOT" (one process for all: one JAX start, one
+    import)."""
     assert len(jax.devices()) == 2, jax.devices()
     out = {}
     if "real" in parts:
         from conftest import NEAR
         import uavjax.envs as envs
 
-        cfg = dataclasses.replace(TINY, env=NEAR, learning_starts=0).resolve()
+        cfg = dataclasses.replace(TINY, env=NEAR, learning_starts=0)
         env = envs.UAVNavEnv(cfg.env)
         # no evaluation compared here: the stub's covers the evaluation split
         out["real"] = {"envs": compare([0], env, cfg, chunks=2, evaluate=False)}
     if "stub" in parts:
-        cfg = dataclasses.replace(TINY, learning_starts=0).resolve()
+        cfg = dataclasses.replace(TINY, learning_starts=0)
         env = StubEnv(cfg.env)
         out["stub"] = {"envs": compare([0], env, cfg, chunks=3),  # one seed: its 8 envs split
-                       "seeds": compare([0, 1], env, cfg, chunks=3),  # two: one per device
-                       "train": train_and_resume(env, cfg)}
+                       "seeds": compare([0, 1], env, cfg, chunks=3)}  # two: one per device
+    if "port" in parts:
+        env = StubEnv(TINY.env)
+        out["port"] = train_and_resume(env, TINY, parts[parts.index("port") + 1])
     try:
         training.check_devices(2, 3, 9)
     except ValueError as err:
@@ -95,4 +108,4 @@ def main(parts: list[str]) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:] or ["stub", "real"])
+    main(sys.argv[1:])

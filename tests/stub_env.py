@@ -10,13 +10,11 @@ the env's rewards.
 
 from __future__ import annotations
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 from brax.envs.base import Env, State
 
-from uavjax.agents.config import TrainConfig
+from uavjax.agents.config import TrainConfig, approach_config
 from uavjax.envs import observation
 from uavjax.envs.config import EnvConfig
 
@@ -24,13 +22,17 @@ CONFIG = EnvConfig(scenario=1, wind=False, num_beams=4, episode_length=20)
 ARENA = 4.9
 # A tiny run in the stub: 4 chunks of 16 steps x 8 envs, checkpoints at 256 and 512 (the
 # tests that train it share one compiled trainer).
-TINY = TrainConfig(total_steps=4 * 16 * 8, num_envs=8, chunk_steps=16, updates_per_step=1,
-                   batch_size=32, buffer_size=2048, learning_starts=64, eval_every=2 * 16 * 8,
-                   eval_episodes=8, mlp_hidden=32, env=CONFIG)
-# TINY with hindsight relabelling, 8 steps ahead.
-TINY_HER = dataclasses.replace(TINY, her_ratio=0.5, her_horizon=8)
-# TINY with exploration noise correlated in time (a noise state in the TrainingState).
-TINY_OU = dataclasses.replace(TINY, expl_noise_corr=0.9)
+SIZES = dict(total_steps=4 * 16 * 8, num_envs=8, chunk_steps=16, updates_per_step=1,
+             batch_size=32, buffer_size=2048, learning_starts=64, eval_every=2 * 16 * 8,
+             eval_episodes=8, mlp_hidden=32, env=CONFIG)
+
+
+def tiny(**fields) -> TrainConfig:
+    """The config of an approach (algo and net among `fields`: its preset) at TINY's sizes."""
+    return approach_config(**(SIZES | fields))
+
+
+TINY = tiny()
 
 
 class StubEnv(Env):

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import uavjax.envs as envs
-from uavjax.agents.config import TrainConfig
+from uavjax.agents.config import APPROACHES, TrainConfig, approach_config, preset_values
 from uavjax.agents.learner import make_agent, nstep_targets
 from uavjax.agents.replay import Transition, make_buffer, unroll
-from uavjax.bench import xla_flops
+from benchmarks.bench import xla_flops
 from uavjax.envs import observation
 
 ENV = envs.make_config(scenario=1, wind=False)
@@ -20,7 +20,7 @@ OBS = observation.size(ENV)
 
 
 def agent_for(algo, net, **kw):
-    cfg = TrainConfig(algo=algo, net=net, mlp_hidden=32, batch_size=24, **kw).resolve()
+    cfg = approach_config(algo=algo, net=net, mlp_hidden=32, batch_size=24, **kw)
     return make_agent(cfg, ENV)
 
 
@@ -172,7 +172,7 @@ def test_nstep_targets_by_hand():
 
 @pytest.mark.parametrize("net", ["lstm", "mlp"])
 def test_nstep_critic_bootstraps_only_from_the_windows_last_observation(net):
-    agent = agent_for("td3", net, seq_len=4 if net == "lstm" else 1, burn_in=None, n_step=3)
+    agent = agent_for("td3", net, n_step=3, **({"seq_len": 4} if net == "lstm" else {}))
     cfg = agent.config
     params, _ = jax.jit(agent.init)(jax.random.PRNGKey(0))
     loss = jax.jit(lambda seq: agent._critic_loss(params.critic, params, seq,
@@ -198,7 +198,7 @@ def test_nstep_critic_bootstraps_only_from_the_windows_last_observation(net):
 def test_updates_stay_finite_and_fit_the_critic(algo, net, dtype):
     """300 updates on a fixed batch of synthetic sequences: finite losses and parameters,
     the critic loss falls, the target nets move towards the online ones."""
-    agent = agent_for(algo, net, seq_len=None, critic_lr=3e-3, matmul_dtype=dtype)
+    agent = agent_for(algo, net, critic_lr=3e-3, matmul_dtype=dtype)
     cfg = agent.config
     params, opt = jax.jit(agent.init)(jax.random.PRNGKey(0))
     nseq = cfg.batch_size // cfg.seq_len
@@ -229,12 +229,11 @@ def test_updates_stay_finite_and_fit_the_critic(algo, net, dtype):
         assert float(m["alpha"][-1]) != pytest.approx(cfg.init_alpha)
 
 
-@pytest.mark.parametrize("layer_norm", [False, True])
-def test_td3_actor_loss_computes_q1_alone(layer_norm):
+def test_td3_actor_loss_computes_q1_alone():
     """TD3's actor loss asks the critic for its first head only: the same Q1 as from both
     heads (layer for layer the same parameters), the same actor gradients, and about half
     the FLOPs of the actor step (the second head's 2 x 512 MLP is not computed)."""
-    agent = agent_for("td3", "lstm", critic_layer_norm=layer_norm)
+    agent = agent_for("td3", "lstm")
     cfg = agent.config
     params, opt = jax.jit(agent.init)(jax.random.PRNGKey(0))
     nseq = cfg.batch_size // cfg.seq_len
@@ -286,34 +285,7 @@ def test_saturation_penalty_by_hand(algo):
     assert excess.max() > 1.0
     np.testing.assert_allclose(loss - base, np.mean(np.sum(excess ** 2, axis=-1)), rtol=1e-4)
     with pytest.raises(ValueError, match="preact_bound must be positive"):
-        TrainConfig(algo=algo, preact_bound=0.0).resolve()
-
-
-def test_critic_layer_norm_by_hand():
-    """`critic_layer_norm`: each hidden layer is Dense -> LayerNorm -> ReLU, against numpy."""
-    agent = agent_for("td3", "lstm", critic_layer_norm=True)
-    params, _ = jax.jit(agent.init)(jax.random.PRNGKey(0))
-    obs = np.asarray(jax.random.uniform(jax.random.PRNGKey(1), (5, OBS), maxval=5.0))
-    action = np.asarray(jax.random.uniform(jax.random.PRNGKey(2), (5, 3), minval=-1))
-    layers = params.critic["params"]
-    # Perturb the LayerNorm scales and biases off their initial 1 and 0, so both are used.
-    layers = jax.tree.map(lambda v: v + 0.1 * jax.random.normal(jax.random.PRNGKey(3), v.shape),
-                          layers)
-    q = np.asarray(agent.critic.apply({"params": layers}, obs, action))
-    x0 = np.concatenate([obs * np.asarray(agent.critic.scale), action], axis=-1)
-    for head in range(2):
-        x = x0
-        for i in range(2):
-            dense = layers[f"Dense_{3 * head + 1 + i}"]  # Dense_{3 head}: the head's output
-            norm = layers[f"LayerNorm_{2 * head + i}"]
-            h = x @ np.asarray(dense["kernel"]) + np.asarray(dense["bias"])
-            h = (h - h.mean(-1, keepdims=True)) / np.sqrt(h.var(-1, keepdims=True) + 1e-6)
-            x = np.maximum(h * np.asarray(norm["scale"]) + np.asarray(norm["bias"]), 0.0)
-        out = layers[f"Dense_{3 * head}"]
-        want = x @ np.asarray(out["kernel"])[:, 0] + np.asarray(out["bias"])[0]
-        np.testing.assert_allclose(q[:, head], want, rtol=2e-4, atol=2e-4)
-    plain, _ = jax.jit(agent_for("td3", "lstm").init)(jax.random.PRNGKey(0))
-    assert "LayerNorm_0" not in plain.critic["params"]  # off by default
+        TrainConfig(algo=algo, preact_bound=0.0)
 
 
 def _bf16(x) -> np.ndarray:
@@ -359,7 +331,7 @@ def test_bfloat16_matmuls_keep_the_parameters_and_the_values():
     obs = jax.random.uniform(jax.random.PRNGKey(1), (16, OBS), maxval=5.0)
     action = jax.random.uniform(jax.random.PRNGKey(2), (16, 3), minval=-1)
     for algo, net in [("sac", "lstm"), ("ddpg", "mlp")]:
-        f32, b16 = (TrainConfig(algo=algo, net=net, matmul_dtype=d).resolve()
+        f32, b16 = (approach_config(algo=algo, net=net, matmul_dtype=d)
                     for d in ("float32", "bfloat16"))
         a32, a16 = make_agent(f32, ENV), make_agent(b16, ENV)
         params, _ = jax.jit(a32.init)(jax.random.PRNGKey(0))
@@ -403,7 +375,8 @@ def test_native_bfloat16_reads_the_cpu_flags():
     (dict(algo="ppo"), "unknown algorithm"),
     (dict(matmul_dtype="float16"), "unknown matmul dtype"),
     (dict(net="gru"), "unknown network"),
-    (dict(net="mlp", seq_len=8), "--seq-len applies to the lstm"),
+    (dict(net="mlp", seq_len=8), "--seq-len and --burn-in apply to the lstm"),
+    (dict(net="mlp"), "an mlp replays single transitions"),
     (dict(seq_len=3, batch_size=256), "multiple of seq_len"),
     (dict(seq_len=1, burn_in=2), "burn_in needs seq_len > 1"),
     (dict(num_envs=64, buffer_size=256), "holds fewer than"),
@@ -413,42 +386,66 @@ def test_native_bfloat16_reads_the_cpu_flags():
 ])
 def test_config_rejects_bad_values(kw, message):
     with pytest.raises(ValueError, match=message):
-        TrainConfig(**kw).resolve()
+        TrainConfig(**kw)
 
 
 def test_config_defaults_follow_the_paper():
-    td3 = TrainConfig(algo="td3").resolve()
+    td3 = TrainConfig(algo="td3")
     assert (td3.net, td3.seq_len, td3.burn_in, td3.lstm_size) == ("lstm", 8, 4, 32)
     assert (td3.gamma, td3.batch_size, td3.actor_lr, td3.policy_delay) == (0.99, 256, 3e-4, 2)
     assert (td3.policy_noise, td3.noise_clip, TrainConfig().target_entropy) == (0.2, 0.5, -3.0)
-    ddpg = TrainConfig(algo="ddpg").resolve()
+    ddpg = approach_config(algo="ddpg")
     assert (ddpg.net, ddpg.seq_len, ddpg.burn_in) == ("mlp", 1, 0)
     agent = make_agent(ddpg, ENV)
     assert agent.critic.heads == 1 and agent.critic.hidden == (512,) * 3
     assert agent.actor.hidden == (512,) * 3
-    sac = make_agent(TrainConfig(algo="sac").resolve(), ENV)
+    sac = make_agent(approach_config(algo="sac"), ENV)
     assert sac.critic.heads == 2 and sac.critic.hidden == (512, 512) and sac.actor.out == 6
     assert dataclasses.asdict(TrainConfig.from_json(td3.to_json())) == dataclasses.asdict(td3)
 
 
-@pytest.mark.parametrize("algo, net, tau, critic_lr", [
-    ("sac", "lstm", 0.02, 1e-3), ("sac", "mlp", 0.005, 3e-4), ("td3", "lstm", 0.005, 3e-4),
-    ("td3", "mlp", 0.005, 3e-4), ("ddpg", "mlp", 0.005, 3e-4),
+@pytest.mark.parametrize("algo, net, approach, tau, critic_lr", [
+    ("sac", "lstm", "3DDC-S", 0.02, 1e-3), ("sac", "mlp", "3DNDRL-S", 0.005, 3e-4),
+    ("td3", "lstm", "3DDC-D", 0.005, 3e-4), ("td3", "mlp", None, 0.005, 3e-4),
+    ("ddpg", "mlp", "3DNDRL-D", 0.005, 3e-4), ("ddpg", "lstm", None, 0.005, 3e-4),
 ])
-def test_measured_defaults_by_approach(algo, net, tau, critic_lr):
-    """tau 0.02 and critic lr 1e-3 for 3DDC-S (measured faster), 0.005 and 3e-4 elsewhere; a
-    given value is kept, and a resolved config keeps its values through its JSON (an old
-    run's 0.005 and 3e-4 resume as they were)."""
-    cfg = TrainConfig(algo=algo, net=net).resolve()
-    assert (cfg.tau, cfg.critic_lr) == (tau, critic_lr)
-    given = TrainConfig(algo=algo, net=net, tau=0.1, critic_lr=5e-4).resolve()
+def test_each_approach_is_its_preset(algo, net, approach, tau, critic_lr):
+    """An approach's config is its preset (APPROACHES) on the field defaults, whether named
+    or picked by algo and net; a pair without a paper name gets the field defaults and its
+    net's replay settings; a given value wins over the preset, the approach's algo and net
+    do not change, and a config keeps its values through its JSON."""
+    cfg = approach_config(algo=algo, net=net)
+    assert (cfg.algo, cfg.net, cfg.tau, cfg.critic_lr) == (algo, net, tau, critic_lr)
+    assert (cfg.seq_len, cfg.burn_in) == ((8, 4) if net == "lstm" else (1, 0))
+    if approach is not None:
+        assert approach_config(approach) == cfg
+        assert approach_config(approach, tau=0.1).tau == 0.1
+        with pytest.raises(ValueError, match=f"{approach} is {algo}"):
+            approach_config(approach, algo="td3" if algo != "td3" else "sac")
+    given = approach_config(algo=algo, net=net, tau=0.1, critic_lr=5e-4)
     assert (given.tau, given.critic_lr) == (0.1, 5e-4)
-    old = TrainConfig.from_json(dict(cfg.to_json(), tau=0.005, critic_lr=3e-4))
-    assert (old.tau, old.critic_lr) == (0.005, 3e-4)
+    assert TrainConfig.from_json(cfg.to_json()) == cfg
     with pytest.raises(ValueError, match="tau must be in"):
-        TrainConfig(algo=algo, net=net, tau=0.0).resolve()
-    with pytest.raises(ValueError, match="critic_lr must be positive"):
-        TrainConfig(algo=algo, net=net, critic_lr=0.0).resolve()
+        approach_config(algo=algo, net=net, tau=0.0)
+
+
+def test_preset_values_list_what_each_preset_changes():
+    """--help and docs/options.md show each preset's own values beside the defaults."""
+    mlp = {"3DNDRL-D": 1, "3DNDRL-S": 1}
+    assert preset_values() == {"seq_len": mlp, "burn_in": dict.fromkeys(mlp, 0),
+                               "tau": {"3DDC-S": 0.02}, "critic_lr": {"3DDC-S": 1e-3}}
+    assert set(APPROACHES) == {"3DDC-D", "3DDC-S", "3DNDRL-D", "3DNDRL-S"}
+    with pytest.raises(ValueError, match="unknown approach 'PPO'"):
+        approach_config("PPO")
+
+
+def test_a_run_of_an_earlier_version_reads_unless_it_used_a_removed_option():
+    """Fields since removed read at their neutral value and are refused otherwise."""
+    data = TrainConfig().to_json() | {"her_ratio": 0.0, "her_horizon": 100,
+                                      "expl_noise_corr": 0.0, "critic_layer_norm": False}
+    assert TrainConfig.from_json(data) == TrainConfig()
+    with pytest.raises(ValueError, match="trained with her_ratio=0.5, an option this uavjax"):
+        TrainConfig.from_json(data | {"her_ratio": 0.5})
 
 
 @pytest.mark.parametrize("algo", ["td3", "ddpg"])
@@ -466,41 +463,4 @@ def test_exploration_noise_is_spread_over_the_envs_when_asked(algo):
         noise = act(jax.random.split(jax.random.PRNGKey(1), 4000)) - mode
         np.testing.assert_allclose(np.asarray(noise.std(axis=(0, 2))), want, rtol=0.06)
     with pytest.raises(ValueError, match="expl_noise_max .* must be at least"):
-        TrainConfig(algo=algo, expl_noise_max=0.05).resolve()
-
-
-def lag_correlation(x: np.ndarray, lag: int) -> float:
-    """The correlation of x[t] with x[t + lag] over the leading (time) axis, pooled."""
-    return float(np.corrcoef(x[:-lag].ravel(), x[lag:].ravel())[0, 1])
-
-
-@pytest.mark.parametrize("algo", ["td3", "ddpg"])
-def test_correlated_exploration_noise_keeps_its_std_and_decays_as_rho_to_the_lag(algo):
-    """--expl-noise-corr 0.9: from a stationary draw, 20 000 steps of `next_noise` in 8
-    envs keep each env's std (0.1, or 0.1 ... 0.4 with --expl-noise-max) and correlate
-    t with t + k as 0.9^k (an AR(1) process); act adds the given noise, clipped."""
-    for kw, want in (({}, [0.1] * 8), ({"expl_noise_max": 0.4}, np.linspace(0.1, 0.4, 8))):
-        agent = agent_for(algo, "mlp", expl_noise_corr=0.9, **kw)
-        first = agent.initial_noise(jax.random.PRNGKey(0), (8,))
-        path = jax.jit(lambda n0: jax.lax.scan(lambda n, k: (agent.next_noise(n, k),) * 2,
-                                               n0, jax.random.split(jax.random.PRNGKey(1),
-                                                                    20_000))[1])(first)
-        path = np.asarray(path)  # (time, envs, 3)
-        np.testing.assert_allclose(path.std(axis=(0, 2)), want, rtol=0.08)
-        scaled = path / np.asarray(want)[None, :, None]
-        for lag in (1, 5, 20):
-            assert abs(lag_correlation(scaled, lag) - 0.9 ** lag) < 0.03
-    params, _ = agent.init(jax.random.PRNGKey(0))
-    obs = jnp.zeros((8, OBS))
-    mode = agent.act(params.actor, obs, None, jax.random.PRNGKey(0), False)[0]
-    noise = jnp.full((8, 3), 0.25).at[0].set(5.0)
-    explored = agent.act(params.actor, obs, None, jax.random.PRNGKey(0), True, noise=noise)[0]
-    np.testing.assert_allclose(explored[1:], mode[1:] + 0.25, atol=1e-6)
-    np.testing.assert_array_equal(explored[0], 1.0)
-    # Independent draws without the option (TD3's default), as before it.
-    uncorrelated = agent_for(algo, "mlp")
-    assert not uncorrelated.config.correlated_noise
-    assert not agent_for("sac", "mlp", expl_noise_corr=0.9).config.correlated_noise
-    for bad in (1.0, -0.1):
-        with pytest.raises(ValueError, match="expl_noise_corr must be in"):
-            TrainConfig(algo=algo, expl_noise_corr=bad).resolve()
+        TrainConfig(algo=algo, expl_noise_max=0.05)

@@ -17,7 +17,7 @@ from stub_env import TINY, StubEnv
 from uavjax import checkpoint, training
 from uavjax.agents.config import TrainConfig
 
-CFG = TrainConfig(env=STUB, mlp_hidden=16, num_envs=2, buffer_size=64).resolve()
+CFG = TrainConfig(env=STUB, mlp_hidden=16, num_envs=2, buffer_size=64)
 
 
 @struct.dataclass
@@ -154,7 +154,7 @@ def test_init_from_starts_a_new_run_from_another_runs_learner(tmp_path):
     # the untrained run's first evaluation is the source's last: the same actor, episodes
     for key in ("eval_success", "eval_return", "eval_collision"):
         assert first[key] == last[key]
-    template = training.seed_state(training.make_trainer(TINY.resolve(), StubEnv()).init(), 0)
+    template = training.seed_state(training.make_trainer(TINY, StubEnv()).init(), 0)
     _, old = checkpoint.restore_state(source, template)
     step, new = checkpoint.restore_state(tuned, template)
     assert step == cfg.total_steps and int(new.env_steps) == 2 * 16

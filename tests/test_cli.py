@@ -13,7 +13,8 @@ import pytest
 
 import eval as eval_py
 import train as train_py
-from uavjax import bench, checkpoint, cli, plot
+from benchmarks import bench
+from uavjax import checkpoint, cli, configtree, launch, plot
 from uavjax.agents.config import TrainConfig
 from uavjax.configtree import diff
 from uavjax.envs.config import EnvConfig
@@ -48,11 +49,11 @@ def one_line_exit_2(main, args, capsys) -> str:
     (["--start", "0", "0"], "--start: expected 3 arguments"),
     (["--approach", "3DDC-D", "--algo", "sac"], "--approach sets --algo and --net"),
     (["--approach", "PPO"], "invalid choice: 'PPO'"),
-    (["--net", "mlp", "--seq-len", "8"], "--seq-len applies to the lstm"),
+    (["--net", "mlp", "--seq-len", "8"], "--seq-len and --burn-in apply to the lstm"),
     (["--batch-size", "100"], "must be a multiple of seq_len"),
-    (["--her-ratio", "1.5"], "her_ratio must be in [0, 1], got 1.5"),
-    (["--her-ratio", "0.5", "--task", "waypoint"], "hindsight relabelling (her_ratio > 0) needs"),
-    (["--her-ratio", "0.5", "--her-horizon", "0"], "her_horizon must be a positive integer"),
+    (["--xml-path", "/nonexistent.xml"], "MJCF file not found: /nonexistent.xml"),
+    (["--xml-path", "README.md"], "malformed MJCF README.md"),
+    (["--resume", "README.md"], "run directory not found: README.md"),
     (["--curriculum-steps", "-1"], "curriculum_steps must be a non-negative integer"),
     (["--curriculum-xy-range", "0"], "curriculum_xy_range must be positive, got 0.0"),
     (["--resume", "no/such/run"], "run directory not found"),
@@ -74,7 +75,8 @@ def test_train_bad_input_is_one_line_and_exit_2(args, message, capsys):
     (["--run-dir", "no/such/run"], "run directory not found"),
     ([], "give --run-dir RUN (a trained policy) or --approach bug2, or --paper"),
     (["--approach", "bug2", "--run-dir", "."], "--approach bug2 takes no --run-dir"),
-    (["--approach", "ppo", "--run-dir", "."], "unknown approach 'ppo'"),
+    (["--approach", "ppo", "--run-dir", "."], "invalid choice: 'ppo'"),
+    (["--paper", "--choose"], "modes of their own: give one"),
     (["--paper", "--scenario", "1"], "use --scenarios and --tasks"),
     (["--approach", "bug2", "--task", "race"], "invalid choice: 'race'"),
     (["--approach", "bug2", "--runs", "runs"], "--runs goes with --paper"),
@@ -86,7 +88,8 @@ def test_train_bad_input_is_one_line_and_exit_2(args, message, capsys):
     (["--run-dir", ".", "--choose", "--step", "5"], "--choose takes one --run-dir"),
     (["--choose"], "--choose takes one --run-dir"),
     (["--run-dir", ".", "--choose", "--task", "nav"], "drop --scenario and --task"),
-    (["--run-dir", ".", "--choose", "--paper"], "drop --paper, --held-out"),
+    (["--run-dir", ".", "--choose", "--paper"], "modes of their own: give one"),
+    (["--run-dir", ".", "--choose", "--video"], "--video films one evaluation"),
     (["--run-dir", "docs", "--choose"], "no checkpoint in docs"),
     (["--run-dir", ".", "--step", "best"], "expected a checkpoint step or 'chosen', got 'best'"),
     (["--run-dir", ".", "--step", "0"], "expected a checkpoint step or 'chosen', got '0'"),
@@ -106,7 +109,9 @@ def test_eval_paper_never_replaces_results_without_overwrite(tmp_path, capsys):
                                              str(out)], capsys)
     assert "already holds results (tables.md); pass --overwrite" in message
     assert (out / "tables.md").read_text() == "the published tables\n"
-    assert eval_py.PAPER_OUT == Path("runs") / "paper"  # the default is not docs/
+    from uavjax import eval_modes
+
+    assert eval_modes.PAPER_OUT == Path("runs") / "paper"  # the default is not docs/
 
 
 def test_single_eval_never_replaces_its_files_without_overwrite(tmp_path, capsys):
@@ -118,6 +123,7 @@ def test_single_eval_never_replaces_its_files_without_overwrite(tmp_path, capsys
 
 @pytest.mark.parametrize("main, args, message", [
     (bench.main, ["env", "--num-envs", "-4"], "expected a positive integer"),
+    (bench.main, ["compare", "--b", "--her-ratio 0.5"], "unrecognized arguments: --her-ratio"),
     (bench.main, ["fly"], "invalid choice: 'fly'"),
     (bench.main, ["learner", "--matmul-dtype", "fp8"], "invalid choice: 'fp8'"),
     (bench.main, ["compare", "--b", "--algo xyz"], "invalid choice: 'xyz'"),
@@ -138,8 +144,9 @@ def test_bench_compare_reads_train_options_and_alternates_two_trainers():
 
     cfg = bench.compare_config("bench", "--algo sac --tau 0.05 --batch-size 64")
     assert (cfg.algo, cfg.tau, cfg.batch_size, cfg.learning_starts) == ("sac", 0.05, 64, 0)
-    configs = {"A": dataclasses.replace(TINY, learning_starts=0).resolve(),
-               "B": dataclasses.replace(TINY, learning_starts=0, num_envs=16).resolve()}
+    assert bench.compare_config("bench", "--algo sac").critic_lr == 1e-3  # 3DDC-S's preset
+    configs = {"A": dataclasses.replace(TINY, learning_starts=0),
+               "B": dataclasses.replace(TINY, learning_starts=0, num_envs=16)}
     row = bench.bench_compare(configs, seeds=2, chunks=3, env=StubEnv(TINY.env))
     assert row["rounds"] == 3 and 0 <= row["rounds_faster"] <= 3
     assert row["transitions_per_s_A"] > 0 and row["transitions_per_s_B"] > 0
@@ -151,20 +158,44 @@ def test_every_config_field_is_an_option_with_its_help_and_default(capsys):
     env_fields = [f"env.{n}" for n in EnvConfig.__dataclass_fields__]
     train_fields = [n for n in TrainConfig.__dataclass_fields__ if n != "env"]
     assert sorted(names) == sorted(train_fields + env_fields)
-    text = parser.format_help()
+    text = " ".join(parser.format_help().split())
     for snippet in ("--updates-per-step UPDATES_PER_STEP", "(default 500,000)",
                     "--wind-sigma WIND_SIGMA", "--no-wind", "--target-z-range X X",
-                    "(default 0.5 4.0)", "(70 % of the top speed)"):
-        assert snippet in " ".join(text.split()), snippet
+                    "(default 0.5 4.0)", "0.7 times the top speed",
+                    "(default 0.005; 3DDC-S 0.02)", "(default 0.0003; 3DDC-S 0.001)"):
+        assert snippet in text, snippet
     args = parser.parse_args(["--no-wind", "--scenario", "1", "--batch-size", "64",
                               "--start", "1", "2", "3"])
-    cfg = cli.build_config(TrainConfig, cli.given_options(args, names))
+    cfg = launch.new_config(cli.given_options(args, names))
     assert cfg.batch_size == 64
     assert cfg.env == EnvConfig(scenario=1, wind=False, start=(1.0, 2.0, 3.0))
 
 
+def test_help_strings_say_what_an_option_does_not_what_it_measured():
+    """No help string quotes a measurement (a result belongs in RESULTS.md): no
+    percentages of success, transitions to a target, "measured" or "RESULTS.md"."""
+    import dataclasses
+    import re
+
+    for cls in (TrainConfig, EnvConfig):
+        for f in dataclasses.fields(cls):
+            text = f.metadata["help"]
+            assert not re.search(r"measured|RESULTS|BENCHMARKS|\d+ %|median|\d+ seeds|sessions?\b", text), (
+                f.name, text)
+
+
+def test_docs_options_md_is_generated_from_the_config_tree():
+    """docs/options.md is what `python -m uavjax.options` writes now (regenerate it with
+    `python -m uavjax.options --out docs/options.md`)."""
+    from uavjax import options
+
+    assert (ROOT / "docs" / "options.md").read_text() == options.markdown()
+
+
 @pytest.mark.parametrize("args, message", [
     (["train.py", "--run-dir", "README.md/x"], "is a file, not a folder"),
+    (["train.py", "--xml-path", "/nonexistent.xml"], "MJCF file not found: /nonexistent.xml"),
+    (["train.py", "--xml-path", "pyproject.toml"], "malformed MJCF pyproject.toml"),
     (["eval.py", "--paper", "--runs", "/nonexistent"], "runs folder not found"),
 ])
 def test_scripts_exit_2_without_a_traceback(args, message):
@@ -180,9 +211,10 @@ def as_options(cfg: TrainConfig) -> list[str]:
     for name, _, value in diff(TrainConfig(), cfg):
         name = name.split(".")[-1]
         if isinstance(value, bool):
-            out.append(cli.flag(name if value else "no_" + name))
+            out.append(configtree.flag(name if value else "no_" + name))
         else:
-            out += [cli.flag(name), *map(str, value if isinstance(value, tuple) else [value])]
+            out += [configtree.flag(name),
+                    *map(str, value if isinstance(value, tuple) else [value])]
     return out
 
 
@@ -198,12 +230,13 @@ def test_train_paper_skips_finished_seeds_and_resumes_unfinished_ones(tmp_path, 
                         lambda d: steps.get((Path(d).parent.name, Path(d).name)))
     from uavjax.agents.config import approach_config
     started = approach_config("3DDC-D", total_steps=2_000_000, num_envs=32, seed=1,
-                              env=EnvConfig(scenario=2)).resolve()
+                              env=EnvConfig(scenario=2))
     monkeypatch.setattr(checkpoint, "read_config", lambda d: started)
     calls = []
-    monkeypatch.setattr(train_py, "_train", lambda prog, cfg, group_dir, seeds, resume, *_: (
-        calls.append((group_dir.name, cfg.algo, cfg.net, cfg.env.scenario, cfg.total_steps,
-                      tuple(seeds), resume, cfg.num_envs)) or 0))
+    monkeypatch.setattr(launch, "execute", lambda job, *_: (calls.append((
+        job.where.name, job.run.config.algo, job.run.config.net,
+        job.run.config.env.scenario, job.run.config.total_steps, tuple(job.run.seeds),
+        job.run.resume_step is not None, job.run.config.num_envs)) or 0))
     assert train_py.main(["--paper", "--seeds", "0,1,2", "--run-dir", str(root),
                           "--num-envs", "32"]) == 0
     assert len(calls) == len(PAPER_BUDGETS) + 1
@@ -230,7 +263,7 @@ def test_a_stopped_run_says_how_to_continue(signum, how, code, tmp_path, capsys,
         time.sleep(5)
         raise AssertionError("the signal did not stop the run")
 
-    monkeypatch.setattr(training, "train", stopped)
+    monkeypatch.setattr(training, "execute", stopped)
     # Ctrl-C's KeyboardInterrupt, also where the tests run in the background (whose shell
     # starts them with SIGINT ignored).
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
@@ -256,7 +289,7 @@ def test_a_sigterm_inside_a_finaliser_stops_quietly(tmp_path, capsys, monkeypatc
         assert training.STOP.is_set()
         raise training.Stopped  # as the loop does before its next chunk
 
-    monkeypatch.setattr(training, "train", stopped)
+    monkeypatch.setattr(training, "execute", stopped)
     monkeypatch.setattr(sys, "unraisablehook", sys.__unraisablehook__)  # Python's, not pytest's
     run_dir = tmp_path / "run"
     assert train_py.main(["--algo", "td3", "--run-dir", str(run_dir), "--no-progress"]) == 143
@@ -274,7 +307,7 @@ def test_a_stopped_sweep_says_to_run_the_sweep_again(tmp_path, capsys, monkeypat
         time.sleep(5)
         raise AssertionError("the signal did not stop the sweep")
 
-    monkeypatch.setattr(training, "train_group", stopped)
+    monkeypatch.setattr(training, "execute", stopped)
     argv = ["--paper", "--seeds", "0,1", "--run-dir", str(tmp_path / "my sweep"),
             "--no-progress"]
     assert train_py.main(argv) == 143
@@ -292,8 +325,8 @@ def test_train_warns_of_bfloat16_on_a_cpu_without_it(dtype, native, warns, tmp_p
     from uavjax.agents import networks
 
     monkeypatch.setattr(networks, "native_bfloat16", lambda cpuinfo=None: native)
-    monkeypatch.setattr(training, "train", lambda *a, **kw: {
-        "step": 0, "eval_success": 0.0, "eval_collision": 0.0, "eval_timeout": 1.0})
+    monkeypatch.setattr(training, "execute", lambda *a, **kw: [{
+        "step": 0, "eval_success": 0.0, "eval_collision": 0.0, "eval_timeout": 1.0}])
     assert train_py.main(["--algo", "sac", "--matmul-dtype", dtype, "--run-dir",
                           str(tmp_path / "run"), "--no-progress"]) == 0
     err = capsys.readouterr().err.strip().splitlines()
@@ -315,17 +348,18 @@ def test_init_from_takes_the_sources_algorithm_and_widths(tmp_path, capsys, monk
                    progress=False, env=StubEnv())
     configs = []
 
-    def train(config, *args, **kw):  # the config train.py builds; no second training
-        configs.append(config)
-        return dict.fromkeys(("step", "eval_success", "eval_collision", "eval_timeout"), 0)
+    def execute(run, *args, **kw):  # the config train.py builds; no second training
+        configs.append(run.config)
+        return [dict.fromkeys(("step", "eval_success", "eval_collision", "eval_timeout"), 0)]
 
-    monkeypatch.setattr(training, "train", train)
+    monkeypatch.setattr(training, "execute", execute)
     argv = ["--init-from", str(source), "--run-dir", str(tmp_path / "tuned"), "--no-progress"]
     assert train_py.main(argv) == 0
     (config,) = configs
     assert (config.algo, config.net, config.mlp_hidden, config.lstm_size) == ("sac", "lstm", 32,
                                                                             32)
-    assert config.seq_len == 8 and config.init_from == str(source)  # resolved as for sac
+    assert config.seq_len == 8 and config.init_from == str(source)
+    assert (config.tau, config.critic_lr) == (0.02, 1e-3)  # 3DDC-S's preset, as for --algo sac
     # An option given that the source does not have is refused as before, with the flag.
     assert "was trained with algo='sac', not 'td3' (give --algo sac)" in one_line_exit_2(
         train_py.main, argv + ["--algo", "td3"], capsys)

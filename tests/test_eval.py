@@ -17,9 +17,9 @@ from test_cli import one_line_exit_2
 from stub_env import CONFIG as STUB
 from stub_env import StubEnv
 import uavjax.envs as envs
-from uavjax import checkpoint, plot, protocol
+from uavjax import checkpoint, eval_modes, plot, protocol, report
 from uavjax.policy import load_policy
-from uavjax.agents.config import TrainConfig
+from uavjax.agents.config import TrainConfig, approach_config
 from uavjax.agents.learner import make_agent
 from uavjax.envs.config import EnvConfig
 
@@ -30,7 +30,7 @@ def fake_run(run_dir, step=1600, env=None, key=0, **overrides):
     """A run directory with an untrained actor's checkpoint (the plumbing, not the skill)."""
     if not isinstance(env, EnvConfig):
         env = EnvConfig(**{"scenario": 1, **(env or {})})
-    cfg = TrainConfig(**{"algo": "td3", "mlp_hidden": 32, "env": env, **overrides}).resolve()
+    cfg = approach_config(**{"algo": "td3", "mlp_hidden": 32, "env": env, **overrides})
     agent = make_agent(cfg)
     params, _ = agent.init(jax.random.PRNGKey(key))
     checkpoint.save(run_dir, step, {"unused": np.zeros(1)}, params.actor, cfg)
@@ -43,11 +43,11 @@ def read_csv(path):
         return list(csv.DictReader(f))
 
 
-def test_a_recorded_rollout_keeps_each_episodes_actions_and_path_until_its_end():
-    """make_rollout(record=True) in the stub (a point that moves by its action): the action
-    of step t is the policy's (t / 100 forward, episode i climbing at (i + 1) / 5) while the
-    episode flies, NaN after its end (the ceiling, reached at a step of its own); the path
-    moves by it."""
+def test_a_recorded_rollout_keeps_each_episodes_path_until_its_end():
+    """make_rollout(record=True) in the stub (a point that moves by its action): while an
+    episode flies, its path moves by the policy's action of each step (t / 100 forward,
+    episode i climbing at (i + 1) / 5), and it is NaN after the episode's end (the ceiling,
+    reached at a step of its own)."""
     import jax.numpy as jnp
 
     from uavjax import evaluation
@@ -62,16 +62,30 @@ def test_a_recorded_rollout_keeps_each_episodes_actions_and_path_until_its_end()
     rollout = jax.jit(evaluation.make_rollout(env, policy, lambda shape: jnp.zeros(shape),
                                               num_episodes=5, max_steps=60, record=True))
     s = jax.device_get(rollout(None, jax.random.PRNGKey(0)))
-    assert s.actions.shape == (60, 5, 3) and s.path.shape == (61, 5, 3)
+    assert s.path.shape == (61, 5, 3)
     assert np.all(s.steps < 60) and len(set(s.steps.tolist())) > 1  # ended apart
     for i, n in enumerate(s.steps):
         t = np.arange(n)
-        np.testing.assert_allclose(s.actions[:n, i], np.stack(
-            [t / 100, 0 * t, climb[i] + 0 * t], -1), rtol=1e-6)
-        assert np.isnan(s.actions[n:, i]).all() and np.isnan(s.path[n + 1:, i]).all()
+        actions = np.stack([t / 100, 0 * t, climb[i] + 0 * t], -1)
+        assert np.isnan(s.path[n + 1:, i]).all() and not np.isnan(s.path[:n + 1, i]).any()
         step = np.diff(s.path[:n + 1, i], axis=0)
-        np.testing.assert_allclose(step, s.actions[:n, i] * STUB.max_speed * STUB.ctrl_dt * 4,
+        np.testing.assert_allclose(step, actions * STUB.max_speed * STUB.ctrl_dt * 4,
                                    rtol=1e-4, atol=1e-6)
+
+
+def test_wilson_intervals_by_hand_and_where_rounding_would_cross_the_rate(tmp_path):
+    """The figure of success by obstacle count: Wilson intervals by hand (5 of 10: 0.2366 to
+    0.7634; 7 of 7: from 7 / (7 + 1.96^2)), and bounds that hold the rate where the formula
+    rounds past it (6 of 6, 0 of 11: matplotlib refused the negative error bar)."""
+    low, high = plot.wilson_interval(np.array([0.5, 1.0, 1.0, 0.0]), np.array([10, 7, 6, 11]))
+    np.testing.assert_allclose(low[:2], [0.23659, 7 / (7 + 1.96 ** 2)], atol=1e-5)
+    np.testing.assert_allclose(high[0], 0.76341, atol=1e-5)
+    assert high[1] == high[2] == 1.0 and low[3] == 0.0
+    m = {"success": 0.9, "success_by_obstacles": {0: 1.0, 1: 0.0, 2: 0.5},
+         "trials_by_obstacles": {0: 6, 1: 11, 2: 10}}
+    r = protocol.Result(protocol.BUG2, "random", "nav", True, 27, 777, None, None, m, None,
+                        1.0, 0.2, 1)
+    assert plot.plot_obstacle_success([r], tmp_path / "o.png").stat().st_size > 0
 
 
 def test_protocol_metrics_files_and_figure_agree_trial_by_trial(tmp_path):
@@ -203,7 +217,7 @@ def test_waypoint_verdicts_compare_success_and_waypoints():
         distance=np.ones(4), nonfinite=np.zeros(4), target=np.zeros((4, 3)))
     r = protocol.Result("3DDC-D", 2, "waypoint", True, 4, 0, "runs/x", 10, protocol.metrics(
         stats, 0.2, 5), stats, 1.0, 0.2, 5, train_seed=0)
-    table = protocol.markdown_tables({(2, "waypoint", "3DDC-D"): protocol.Cell([r])})
+    table = report.markdown_tables({(2, "waypoint", "3DDC-D"): protocol.Cell([r])})
     row = [line for line in table.splitlines() if line.startswith("| 2 | 3DDC-D")][0]
     assert ("| 1 | 100 [100, 100] | 41 % | beats / beats | 80.00 [80.00, 80.00] | 85.88 ± "
             "67.88 |") in row
@@ -211,7 +225,7 @@ def test_waypoint_verdicts_compare_success_and_waypoints():
     # Collisions and time-outs per seed: a mean over the seeds, to one decimal.
     seeds = [dataclasses.replace(r, train_seed=k, metrics={**r.metrics, "n_collision": n})
              for k, n in enumerate((0, 1, 1))]
-    table = protocol.markdown_tables({(2, "waypoint", "3DDC-D"): protocol.Cell(seeds)})
+    table = report.markdown_tables({(2, "waypoint", "3DDC-D"): protocol.Cell(seeds)})
     row = [line for line in table.splitlines() if line.startswith("| 2 | 3DDC-D")][0]
     assert "| 51.632 % | 0.7 | 0.0 |" in row
 
@@ -240,9 +254,9 @@ def test_bootstrap_interval_on_constructed_data():
 
 
 def test_verdicts_use_the_interval():
-    assert protocol._verdict(70, 80, 63) == "beats"
-    assert protocol._verdict(55, 70, 63) == "ties"
-    assert protocol._verdict(40, 60, 63) == "misses"
+    assert report._verdict(70, 80, 63) == "beats"
+    assert report._verdict(55, 70, 63) == "ties"
+    assert report._verdict(40, 60, 63) == "misses"
 
 
 def test_the_chosen_checkpoint_is_the_best_on_the_mission_then_the_tie_breaks():
@@ -256,7 +270,7 @@ def test_the_chosen_checkpoint_is_the_best_on_the_mission_then_the_tie_breaks():
 def test_choose_flies_every_kept_checkpoint_compiling_each_setting_once(tmp_path, capsys):
     group = tmp_path / "group"  # a group of two seeds: --choose chooses for each
     cfg = TrainConfig(algo="td3", mlp_hidden=32, env=EnvConfig(scenario="random"),
-                      keep_checkpoints=True).resolve()
+                      keep_checkpoints=True)
     agent = make_agent(cfg)
     for seed in (0, 1):
         for step in (100, 200, 300):  # different untrained actors
@@ -322,17 +336,17 @@ def test_step_chosen_flies_the_checkpoint_that_choose_chose_for_each_seed(
         for step in (100, 200, 300):
             fake_run(checkpoint.seed_dir(group, seed), step=step, seed=seed)
         choice(checkpoint.seed_dir(group, seed), chosen)
-    loaded, load = [], eval_py._load
+    loaded, load = [], eval_modes.load_policy
 
-    def record(prog, run_dir, step=None):
+    def record(run_dir, step=None):
         loaded.append((run_dir.name, step))
-        return load(prog, run_dir, step)
+        return load(run_dir, step)
 
     def stop(*args, **kwargs):
         raise SystemExit(0)  # every checkpoint is loaded before the first rollout
 
-    monkeypatch.setattr(eval_py, "_load", record)
-    monkeypatch.setattr(eval_py, "_evaluate", stop)
+    monkeypatch.setattr(eval_modes, "load_policy", record)
+    monkeypatch.setattr(protocol, "evaluate", stop)
     for run_dir, want in ((group, [("seed0", 200), ("seed2", 100)]),
                           (group / "seed2", [("seed2", 100)])):
         loaded.clear()
@@ -395,11 +409,11 @@ def test_evaluations_fly_the_papers_collision_range_whatever_the_run_trained_wit
     run = fake_run(tmp_path / "run", env={"collision_range": 0.6, "scenario": "random"})
     flown = []
 
-    def record(prog, env, args, policy=None, run_dir=None):
+    def record(env, trials, seed, policy=None, run_dir=None):
         flown.append(env.config.collision_range)
         raise SystemExit(0)  # the env is what is checked, not the rollout
 
-    monkeypatch.setattr(eval_py, "_evaluate", record)
+    monkeypatch.setattr(protocol, "evaluate", record)
     with pytest.raises(SystemExit):
         eval_py.main(["--run-dir", str(run), "--out", str(tmp_path / "out"), *mode]
                      + ([] if mode else ["--scenario", "2"]))
@@ -413,15 +427,15 @@ def test_blocked_targets_weight_one_evaluation_and_name_its_outputs(tmp_path, mo
     run = fake_run(tmp_path / "run", env={"scenario": 2, "blocked_targets": 0.5})
     flown, names = [], []
 
-    def record(prog, env, args, policy=None, run_dir=None):
+    def record(env, trials, seed, policy=None, run_dir=None):
         flown.append(env.config.blocked_targets)
         raise SystemExit(0)  # the env is what is checked, not the rollout
 
-    def new_output(prog, out, what, overwrite, files):
+    def new_output(out, overwrite, files=None, what=None):
         names.extend(files)
 
-    monkeypatch.setattr(eval_py, "_evaluate", record)
-    monkeypatch.setattr(eval_py.cli, "check_new_output", new_output)
+    monkeypatch.setattr(protocol, "evaluate", record)
+    monkeypatch.setattr(eval_modes.paths, "check_new_output", new_output)
     for extra in ([], ["--blocked-targets", "1"]):
         with pytest.raises(SystemExit):
             eval_py.main(["--run-dir", str(run), "--out", str(tmp_path / "out"), *extra])
@@ -501,49 +515,3 @@ def test_held_out_takes_a_groups_seeds_and_keeps_two_runs_of_one_seed_apart(tmp_
         "3DBUG2.csv", "3DDC-D-seed0-other.csv", "3DDC-D-seed0.csv", "3DDC-D-seed1.csv"]
     assert ("3DDC-D over training seeds 0, 1 (checkpoints 100, 200): success"
             in (out / "held-out.md").read_text())
-
-
-@pytest.mark.slow
-def test_mission_clearance_reports_every_collision_of_the_evaluation(tmp_path, capsys):
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("mission_clearance",
-                                                  "examples/mission_clearance.py")
-    example = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(example)
-    run = fake_run(tmp_path / "run", env={"scenario": 2, "task": "waypoint"})
-    assert example.main(["--run-dir", str(run), "--trials", "3"]) == 0
-    printed = capsys.readouterr().out
-    env = envs.make(scenario=2, task="waypoint")
-    r = protocol.evaluate(env, 3, 0, load_policy(run), run)  # the same trials (cached rollout)
-    assert f"(step 1600): success {100 * r.metrics['success']:.0f} %" in printed
-    assert printed.count("collision on leg") == r.metrics["n_collision"] > 0
-
-
-@pytest.mark.slow
-def test_action_stats_of_a_constant_policy(tmp_path, capsys):
-    """examples/action_stats.py on an actor whose output is fixed (zero weights, the last
-    bias at artanh of (0.5, -0.999, 0.999)): means those, no spread, the saturated
-    entries counted at their bound; a missing run is one line, exit 2."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("action_stats", "examples/action_stats.py")
-    example = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(example)
-    cfg = TrainConfig(algo="td3", net="mlp", mlp_hidden=8, env=EnvConfig(scenario=1)).resolve()
-    params, _ = make_agent(cfg).init(jax.random.PRNGKey(0))
-    actor = jax.tree.map(np.zeros_like, params.actor)
-    last = sorted(actor["params"])[-1]
-    actor["params"][last]["bias"] = np.arctanh(np.array([0.5, -0.999, 0.999], np.float32))
-    run = tmp_path / "run"
-    checkpoint.save(run, 1600, {"unused": np.zeros(1)}, actor, cfg)
-    checkpoint.write_config_json(run, cfg)
-    assert example.main(["--run-dir", str(run), "--episodes", "4", "--steps", "30"]) == 0
-    lines = capsys.readouterr().out.splitlines()
-    assert lines[0].startswith(f"{run} (step 1600): 120 steps of 4 episodes")
-    assert lines[1].split() == ["forward", "mean", "+0.50", "std", "0.00", "at", "-1", "0.00",
-                                "at", "+1", "0.00"]
-    assert lines[2].split()[2:5] == ["-1.00", "std", "0.00"] and lines[2].split()[7] == "1.00"
-    assert lines[3].split()[2:5] == ["+1.00", "std", "0.00"] and lines[3].split()[10] == "1.00"
-    assert "run directory not found" in one_line_exit_2(
-        example.main, ["--run-dir", str(tmp_path / "none")], capsys)

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 import train as train_py
-from stub_env import TINY, StubEnv
+from stub_env import TINY, StubEnv, tiny
 from test_cli import as_options, one_line_exit_2
-from uavjax import checkpoint, training
+from uavjax import checkpoint, launch, training
 
 SEEDS = (3, 0, 5)
 
@@ -32,7 +32,7 @@ def group(cfg, run_dir, seeds=SEEDS, **kw):
 
 @pytest.mark.slow  # (the fast tier keeps the seed axis' branch and refusal tests)
 def test_seed_k_of_a_group_starts_as_the_one_seed_run_and_follows_it():
-    cfg = dataclasses.replace(TINY, learning_starts=0).resolve()
+    cfg = dataclasses.replace(TINY, learning_starts=0)
     trainer = training.make_trainer(cfg, StubEnv(cfg.env))
     both = trainer.init(SEEDS)
     assert np.shape(both.env_steps) == (len(SEEDS),)
@@ -116,7 +116,7 @@ def test_group_writes_a_normal_run_per_seed_and_resumes_after_a_kill(tmp_path, m
         a, b = training.seed_dir(whole, s), training.seed_dir(killed, s)
         for name in ("progress.csv", "episodes.csv"):
             assert rows(a / name) == rows(b / name), (s, name)
-        template = training.seed_state(training.make_trainer(TINY.resolve(), StubEnv()).init(),
+        template = training.seed_state(training.make_trainer(TINY, StubEnv()).init(),
                                        0)
         for x, y in zip(jax.tree.leaves(checkpoint.restore_state(a, template)[1]),
                         jax.tree.leaves(checkpoint.restore_state(b, template)[1])):
@@ -138,7 +138,7 @@ def test_a_sigterm_while_a_group_saves_stops_once_every_seed_holds_the_step(tmp_
             os.kill(os.getpid(), signal.SIGTERM)
         real_save(run_dir, step, *args, **kw)
 
-    previous = signal.signal(signal.SIGTERM, train_py._on_sigterm)
+    previous = signal.signal(signal.SIGTERM, launch._on_sigterm)
     monkeypatch.setattr(checkpoint, "save", save_then_kill)
     try:
         with pytest.raises(training.Stopped):
@@ -164,9 +164,9 @@ def test_train_seeds_trains_a_group_and_resume_continues_it(tmp_path, capsys, mo
     """`--seeds` through train.py (in the stub env, TINY's sizes and SEEDS' count: the
     trainer of the group tests above): one run directory per seed, and `--resume GROUP`
     continues every seed; `--seeds` with it is refused."""
-    real = training.train_group
-    monkeypatch.setattr(training, "train_group", lambda cfg, *a, **kw: real(
-        cfg, *a, env=StubEnv(cfg.env), **kw))
+    real = training.execute
+    monkeypatch.setattr(training, "execute", lambda run, *a, **kw: real(
+        run, *a, **(kw | {"env": StubEnv(run.config.env)})))
     group = tmp_path / "group"
     short = dataclasses.replace(TINY, total_steps=2 * 16 * 8)
     assert train_py.main([*as_options(short), "--seeds", "3,0,5", "--run-dir", str(group),
@@ -208,7 +208,7 @@ def test_the_seed_axis_keeps_every_branch_a_branch():
     """Under vmap a lax.cond on a batched predicate becomes a select that runs both sides.
     The learning-start switch, TD3's policy delay and the auto-reset stay `cond`s with 3
     seeds, as with one."""
-    cfg = TINY.resolve()
+    cfg = TINY
     trainer = training.make_trainer(cfg, StubEnv(cfg.env))
     counts = [_conds(jax.make_jaxpr(trainer._chunk)(trainer.init(list(range(n)))).jaxpr)
               for n in (1, 3)]
@@ -220,8 +220,7 @@ def test_the_policy_delay_updates_as_a_reference_loop_does(updates_per_step):
     """TD3 (delay 2): `_learn`'s updates of two seeds, one `cond` per update, against a
     reference loop that runs the actor and target step after even critic updates (with 3
     per env step, from an odd counter)."""
-    cfg = dataclasses.replace(TINY, algo="td3", net="mlp", updates_per_step=updates_per_step,
-                              learning_starts=0).resolve()
+    cfg = tiny(algo="td3", net="mlp", updates_per_step=updates_per_step, learning_starts=0)
     trainer = training.make_trainer(cfg, StubEnv(cfg.env))
     agent = trainer.agent
     ts, _ = trainer.chunk(trainer.init([0, 1]))  # a buffer to sample from
@@ -263,7 +262,7 @@ def test_the_real_env_traces_through_a_group():
     shapes only (jax.eval_shape traces, compiles nothing)."""
     from uavjax.agents.config import approach_config
 
-    cfg = approach_config("3DDC-D", num_envs=4, buffer_size=4096, mlp_hidden=32).resolve()
+    cfg = approach_config("3DDC-D", num_envs=4, buffer_size=4096, mlp_hidden=32)
     trainer = training.make_trainer(cfg)
     keys = jax.numpy.stack([jax.random.PRNGKey(s) for s in (0, 1)])
     state = jax.eval_shape(trainer._init, keys)

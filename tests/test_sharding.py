@@ -1,17 +1,25 @@
 """Training and evaluation split over devices (uavjax.sharding): on two forced CPU devices
 (a subprocess with XLA_FLAGS=--xla_force_host_platform_device_count=2, since the device
 count is fixed when JAX starts), the same chunks and evaluation split over two devices end
-where the single-device run ends, by env and by seed; impossible splits are one line."""
+where the single-device run ends, by env and by seed; runs move between one device and two
+(trained on either, read, resumed and fine-tuned on the other); impossible splits are one
+line."""
 
+import dataclasses
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+import sharded_run
 import train as train_py
+import uavjax
+from stub_env import TINY, StubEnv
+from uavjax import checkpoint, export, protocol, training
 
 TESTS = Path(__file__).parent
 
@@ -40,9 +48,14 @@ def check(r: dict, axis: int, shard_shape: list[int], rtol: float) -> None:
 
 
 @pytest.fixture(scope="module")
-def two_devices() -> dict:
-    """The stub's and the real env's comparisons, from one subprocess."""
-    return run_two_devices("stub", "real")
+def two_devices(tmp_path_factory) -> dict:
+    """The stub's and the real env's comparisons and the runs moved between one and two
+    devices, from one subprocess; `root` holds the runs (one-half: trained here on one
+    device, then resumed there on two; two: half a run trained there on two)."""
+    root = tmp_path_factory.mktemp("runs")
+    training.train(dataclasses.replace(TINY, total_steps=TINY.total_steps // 2),
+                   root / "one-half", progress=False, env=StubEnv(TINY.env), devices=1)
+    return run_two_devices("stub", "real", "port", str(root)) | {"root": root}
 
 
 @pytest.mark.slow
@@ -51,14 +64,41 @@ def test_sharded_equals_single_device_in_the_stub(two_devices):
     check(r["envs"], axis=1, shard_shape=[1, 4, 10], rtol=1e-5)  # one seed, its envs split
     check(r["seeds"], axis=0, shard_shape=[1, 8, 10], rtol=1e-5)  # a seed per device
     assert "cannot split 3 seed(s) x 9 envs over 2 devices" in two_devices["refused"]
-    t = r["train"]  # train() split over two devices, stopped halfway and resumed
-    assert t["rows"] == [3, 3] and t["steps"] == ["0", "256", "512"]
-    assert all(a == b for a, b in t["eval_success"])
+    t = two_devices["port"]  # train() split over two devices, stopped halfway and resumed
+    assert [r["step"] for r in t["ref"]] == ["0", "256", "512"]
+    assert t["two"] == t["ref"]
 
 
 @pytest.mark.slow
 def test_sharded_equals_single_device_in_the_real_env(two_devices):
     check(two_devices["real"]["envs"], axis=1, shard_shape=[1, 4, 26], rtol=1e-4)
+
+
+@pytest.mark.slow
+def test_a_run_of_one_device_resumes_on_two_and_a_run_of_two_reads_on_one(two_devices,
+                                                                        tmp_path):
+    """1 -> 2: a one-device run resumed on two devices ends where the one-device run ends,
+    and its policy reads there. 2 -> 1: half a run trained on two devices reads here in
+    load_policy, flies the protocol's trials, exports to ONNX, resumes on one device to
+    the end of the one-device run, and starts a fine-tuned run."""
+    t, root = two_devices["port"], two_devices["root"]
+    assert t["one_half"] == t["ref"]
+    here = uavjax.load_policy(root / "one-half", step=TINY.total_steps // 2)
+    obs = np.full((1, here.obs_size), 0.5, np.float32)
+    np.testing.assert_allclose(here(obs)[0], t["one_half_action"], atol=1e-6)
+
+    two = root / "two"
+    policy = uavjax.load_policy(two)
+    assert policy.step == TINY.total_steps // 2
+    result = protocol.evaluate(StubEnv(TINY.env), 8, 0, policy, two)
+    assert result.checkpoint_step == policy.step and result.trials == 8
+    assert export.main([str(two), "--out", str(tmp_path / "p.onnx")]) == 0
+    training.train(TINY, two, resume=True, progress=False, env=StubEnv(TINY.env), devices=1)
+    assert sharded_run.rows(two) == t["ref"]
+    tuned = dataclasses.replace(TINY, init_from=str(two), total_steps=16 * 8)
+    training.train(tuned, tmp_path / "tuned", progress=False, env=StubEnv(TINY.env),
+                   devices=1)
+    assert checkpoint.latest_step(tmp_path / "tuned") == 16 * 8
 
 
 def test_more_devices_than_the_machine_has_is_one_line(tmp_path, capsys):

@@ -17,8 +17,9 @@ import uavjax.envs as envs
 from conftest import learning_config
 from test_cli import as_options, one_line_exit_2
 from stub_env import CONFIG as STUB
-from stub_env import TINY, TINY_HER, TINY_OU, StubEnv
-from uavjax import checkpoint, reliability, training
+from stub_env import TINY, StubEnv, tiny
+from benchmarks import reliability
+from uavjax import checkpoint, training
 from uavjax.plot import moving_average, reward_figure, success_figure
 from uavjax.runlog import RunLog
 
@@ -91,8 +92,7 @@ def test_train_runs_resumes_and_refuses_a_mismatched_resume(tmp_path, capsys):
     pytest.param("sac", "mlp", "float32", marks=pytest.mark.slow),
     pytest.param("ddpg", "lstm", "float32", marks=pytest.mark.slow)])
 def test_every_algorithm_and_net_trains_without_nan(algo, net, dtype):
-    cfg = dataclasses.replace(TINY, algo=algo, net=net, learning_starts=0,
-                              matmul_dtype=dtype).resolve()
+    cfg = tiny(algo=algo, net=net, learning_starts=0, matmul_dtype=dtype)
     trainer = training.make_trainer(cfg, StubEnv(cfg.env))
     ts = trainer.init()
     fresh = types(ts)
@@ -118,7 +118,7 @@ def test_same_seed_same_run_other_seed_other_run(tmp_path):
         train(dataclasses.replace(cfg, seed=seed), tmp_path / name)
     a, b, c = (read_rows(tmp_path / n / "episodes.csv") for n in "abc")
     assert a == b and a != c
-    # The comparison that `python -m uavjax.reliability kill` makes: logs and every leaf.
+    # The comparison that `python benchmarks/reliability.py kill` makes: logs and every leaf.
     assert reliability._same_run(tmp_path / "a", tmp_path / "b") == []
     assert "episodes.csv differs" in reliability._same_run(tmp_path / "a", tmp_path / "c")
 
@@ -134,7 +134,7 @@ def test_a_curriculum_draws_its_first_targets_nearer_and_evaluates_the_task(tmp_
     cur = dataclasses.replace(TINY, curriculum_steps=256, curriculum_xy_range=0.15)
     train(cur, tmp_path / "cur")
     train(TINY, tmp_path / "plain")
-    template = training.seed_state(training.make_trainer(TINY.resolve(), StubEnv()).init(),
+    template = training.seed_state(training.make_trainer(TINY, StubEnv()).init(),
                                    0).replace(buffer=None)  # (only the latest keeps it)
 
     def target_offsets(run, step):
@@ -165,10 +165,10 @@ def test_blocked_targets_weight_training_and_the_evaluation_flies_the_task():
     """An env option of the training distribution: the periodic evaluation's env is the
     run's without it."""
     env = envs.EnvConfig(blocked_targets=0.5)
-    trainer = training.make_trainer(dataclasses.replace(TINY, env=env).resolve())
+    trainer = training.make_trainer(dataclasses.replace(TINY, env=env))
     assert trainer.env.config.blocked_targets == 0.5
     assert trainer.eval_env.config == dataclasses.replace(env, blocked_targets=0.0)
-    plain = training.make_trainer(TINY.resolve(), StubEnv())
+    plain = training.make_trainer(TINY, StubEnv())
     assert plain.eval_env is plain.env
 
 
@@ -188,15 +188,15 @@ def test_a_stop_request_stops_before_the_next_chunk(tmp_path, monkeypatch):
     finally:
         training.STOP.clear()
         monkeypatch.setattr(checkpoint, "save", real_save)
-    assert checkpoint.latest_step(tmp_path / "run") == TINY.resolve().chunks_per_eval * \
-        TINY.resolve().steps_per_chunk < TINY.total_steps
+    assert checkpoint.latest_step(tmp_path / "run") == TINY.chunks_per_eval * \
+        TINY.steps_per_chunk < TINY.total_steps
     train(TINY, tmp_path / "run", resume=True)
     assert checkpoint.latest_step(tmp_path / "run") == TINY.total_steps
     assert not training.STOP.is_set()
 
 
-@pytest.mark.parametrize("cfg", [TINY, TINY_HER, TINY_OU], ids=["plain", "her", "ou"])
-def test_resume_after_a_kill_equals_an_uninterrupted_run(cfg, tmp_path, monkeypatch):
+def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path, monkeypatch):
+    cfg = TINY
     whole, killed = tmp_path / "whole", tmp_path / "killed"
     train(cfg, whole)
 
@@ -219,7 +219,7 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(cfg, tmp_path, monkeypa
     assert checkpoint.latest_step(killed) == checkpoint.latest_step(whole) == cfg.total_steps
     for name in ("progress.csv", "episodes.csv"):
         assert read_rows(killed / name) == read_rows(whole / name)
-    template = training.seed_state(training.make_trainer(cfg.resolve(), StubEnv()).init(), 0)
+    template = training.seed_state(training.make_trainer(cfg, StubEnv()).init(), 0)
     _, a = checkpoint.restore_state(whole, template)
     _, b = checkpoint.restore_state(killed, template)
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
@@ -230,30 +230,6 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(cfg, tmp_path, monkeypa
     # The run is done: a fresh start there is refused.
     with pytest.raises(checkpoint.CheckpointError, match="already holds a run"):
         train(cfg, whole)
-
-
-def test_the_trainer_explores_with_the_noise_process_it_is_given():
-    """The noise in the actions a td3 run stores (stored minus deterministic action, the
-    actor fixed: no updates) correlates from one step to the next as --expl-noise-corr
-    says (0.9), over every env and seed of a group, and keeps the std of --expl-noise."""
-    cfg = dataclasses.replace(TINY, net="mlp", updates_per_step=0, learning_starts=0,
-                              expl_noise_corr=0.9).resolve()
-    trainer = training.make_trainer(cfg, StubEnv())
-    ts = trainer.init([0, 1])
-    for _ in range(12):
-        ts, _ = trainer.chunk(ts)
-    steps = 12 * cfg.chunk_steps
-    seq = jax.tree.map(lambda x: x[:, :, :steps], ts.buffer.experience)
-    mode = jax.vmap(jax.vmap(jax.vmap(lambda p, o: trainer.policy(p, o, None)[0],
-                                      (None, 0)), (None, 0)))(ts.params.actor, seq.obs)
-    action = np.moveaxis(np.asarray(seq.action), 2, 0)  # (time, seeds, envs, 3)
-    noise = action - np.moveaxis(np.asarray(mode), 2, 0)
-    kept = np.abs(action) < 1.0  # an action clipped to [-1, 1] shows less of its noise
-    assert kept.mean() > 0.95
-    np.testing.assert_allclose(noise[kept].std(), 0.1, rtol=0.1)
-    pairs = kept[:-1] & kept[1:]
-    lag1 = np.corrcoef(noise[:-1][pairs], noise[1:][pairs])[0, 1]
-    assert abs(lag1 - 0.9) < 0.06
 
 
 def test_a_resumed_run_whose_log_has_fewer_columns_widens_it(tmp_path):
@@ -275,12 +251,12 @@ def test_a_resumed_run_whose_log_has_fewer_columns_widens_it(tmp_path):
 def test_checkpoint_round_trip_and_load_policy(tmp_path):
     cfg = dataclasses.replace(TINY, total_steps=2 * 16 * 8)
     train(cfg, tmp_path)
-    trainer = training.make_trainer(cfg.resolve(), StubEnv())
+    trainer = training.make_trainer(cfg, StubEnv())
     step, state = checkpoint.restore_state(tmp_path, training.seed_state(trainer.init(), 0))
     assert step == cfg.total_steps and int(state.env_steps) * cfg.num_envs == step
 
     policy = uavjax.load_policy(tmp_path)
-    assert policy.config == cfg.resolve() and policy.obs_size == 10
+    assert policy.config == cfg and policy.obs_size == 10
     obs = jax.random.uniform(jax.random.PRNGKey(0), (5, 10), maxval=3.0)
     action, carry = policy(obs, policy.initial_carry((5,)))
     expected, _ = trainer.policy(state.params.actor, obs, trainer.agent.initial_carry((5,)))
@@ -299,11 +275,11 @@ def test_mismatched_missing_or_corrupt_checkpoints_are_refused(tmp_path):
     run = tmp_path / "run"
     train(cfg, run)
     for other, field in ((dataclasses.replace(cfg, algo="sac"), "algo"),
-                         (dataclasses.replace(cfg, net="mlp", seq_len=None), "net"),
+                         (dataclasses.replace(cfg, net="mlp", seq_len=1, burn_in=0), "net"),
                          (dataclasses.replace(cfg, lstm_size=16), "lstm_size"),
                          (dataclasses.replace(cfg, env=dataclasses.replace(STUB, max_range=5.0)),
                           "env.max_range")):
-        with pytest.raises(checkpoint.CheckpointError, match=f"written with {field}="):
+        with pytest.raises(checkpoint.CheckpointError, match=f"trained with {field}="):
             train(other, run, resume=True)
     with pytest.raises(checkpoint.CheckpointError, match="run directory not found"):
         uavjax.load_policy(tmp_path / "nothing")

@@ -36,17 +36,16 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 from uavjax.agents.config import TrainConfig
-from uavjax.configtree import diff
+from uavjax.configtree import diff, flag
+from uavjax.errors import UsageError
 
-# Fields that fix the shapes of the TrainingState: a checkpoint must agree on all of them
-# ("env": the whole environment config; a run resumes in the world it was trained in).
-SHAPE_FIELDS = ("algo", "net", "seq_len", "burn_in", "lstm_size", "mlp_hidden",
-                "critic_layer_norm", "num_envs", "buffer_size", "batch_size", "env")
+# The fields that --resume may change (neither touches the training state).
+RESUMABLE = ("total_steps", "keep_checkpoints")
 # The item of the state's subtree `buffer`, which only the latest checkpoint keeps.
 BUFFER = "buffer"
 
 
-class CheckpointError(ValueError):
+class CheckpointError(UsageError):
     """A missing, corrupt or mismatched checkpoint (the message is one line)."""
 
 
@@ -195,6 +194,14 @@ def latest_step_or_none(run_dir: str | Path) -> int | None:
         return None
 
 
+def _any_devices() -> ocp.args.StandardRestore:
+    """orbax's restore of an item as saved, onto this process's first device where the
+    devices it was saved from are not all here (a run trained on N devices reads on any
+    number; `sharding.place_state` then splits it as this run does)."""
+    return ocp.args.StandardRestore(
+        fallback_sharding=jax.sharding.SingleDeviceSharding(jax.devices()[0]))
+
+
 def _restore(run_dir: Path, item: str, args: Any, problem: str,
              step: int | None = None) -> tuple[int, Any]:
     """(step, item) of checkpoint `step` (default the latest); any orbax error becomes one
@@ -226,13 +233,16 @@ def read_config(run_dir: str | Path, step: int | None = None) -> TrainConfig:
                               f"({_cause(err)})") from None
 
 
-def check_compatible(saved: TrainConfig, wanted: TrainConfig, run_dir: str | Path) -> None:
-    """Refuse a checkpoint written by another algorithm, network, shape or world."""
+def check_resume(run_dir: str | Path, wanted: TrainConfig) -> None:
+    """Refuse to resume `run_dir` as `wanted` unless its latest checkpoint was written with
+    the same config but for the RESUMABLE fields: a run continues exactly as it began."""
+    saved = read_config(run_dir)
     for name, old, new in diff(saved, wanted):
-        if name.split(".")[0] in SHAPE_FIELDS:
+        if name not in RESUMABLE:
             raise CheckpointError(
-                f"checkpoint in {run_dir} was written with {name}={old!r}, not {new!r} "
-                f"(algo {saved.algo}, net {saved.net})")
+                f"{run_dir} was trained with {name}={old!r}, not {new!r}; --resume takes the "
+                f"run's options (only {' and '.join(flag(n) for n in RESUMABLE)} may "
+                "change)")
 
 
 def restore_state(run_dir: str | Path, template: Any, report=print,
@@ -246,14 +256,14 @@ def restore_state(run_dir: str | Path, template: Any, report=print,
     """
     run_dir = Path(run_dir)
     want_rest, want_buffer = _split(template)
-    step, rest = _restore(run_dir, "state", ocp.args.StandardRestore(),
+    step, rest = _restore(run_dir, "state", _any_devices(),
                           "does not match this run or is corrupt", step)
     if not set(rest) & set(want_rest):
         raise CheckpointError(f"checkpoint {step} in {run_dir} keys its state by position (an "
                               "older uavjax) or is not a TrainingState: it cannot be resumed "
                               "(load_policy and eval.py still read its policy)")
     if want_buffer:
-        _, buffer = _restore(run_dir, BUFFER, ocp.args.StandardRestore(),
+        _, buffer = _restore(run_dir, BUFFER, _any_devices(),
                              "holds no replay buffer or it is corrupt", step)
         rest = rest | buffer
     want = want_rest | want_buffer
@@ -277,7 +287,7 @@ def restore_state(run_dir: str | Path, template: Any, report=print,
 
 
 # Fields that fix the shapes of the networks and optimiser states (what `init_from` takes).
-NETWORK_FIELDS = ("algo", "net", "lstm_size", "mlp_hidden", "critic_layer_norm")
+NETWORK_FIELDS = ("algo", "net", "lstm_size", "mlp_hidden")
 
 
 def learner_source_config(run_dir: str | Path) -> TrainConfig:
@@ -294,10 +304,10 @@ def check_learner_source(run_dir: str | Path, wanted: TrainConfig) -> None:
     saved = learner_source_config(run_dir)
     for name in NETWORK_FIELDS:
         if getattr(saved, name) != getattr(wanted, name):
-            flag = f"--{name.replace('_', '-')} {getattr(saved, name)}"
+            option = f"{flag(name)} {getattr(saved, name)}"
             raise CheckpointError(f"cannot start from {run_dir}: it was trained with {name}="
                                   f"{getattr(saved, name)!r}, not {getattr(wanted, name)!r} "
-                                  f"(give {flag})")
+                                  f"(give {option})")
 
 
 def restore_learner(run_dir: str | Path, template: Any,
@@ -315,7 +325,7 @@ def restore_policy(run_dir: str | Path, template: Any, step: int | None = None) 
     """The actor params of checkpoint `step` (default the latest), checked against
     `template`'s shapes."""
     run_dir = Path(run_dir)
-    _, params = _restore(run_dir, "policy", ocp.args.StandardRestore(), "is unreadable", step)
+    _, params = _restore(run_dir, "policy", _any_devices(), "is unreadable", step)
     want = jax.tree.map(np.shape, template)
     got = jax.tree.map(np.shape, params)
     if jax.tree.structure(want) != jax.tree.structure(got) or want != got:

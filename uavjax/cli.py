@@ -9,10 +9,10 @@ import math
 import os
 import sys
 import typing
-from pathlib import Path
 from typing import Any, NoReturn
 
-from uavjax.configtree import base_type, field_types
+from uavjax.configtree import base_type, field_types, flag
+from uavjax.errors import UsageError
 
 
 def enable_compilation_cache() -> None:
@@ -78,18 +78,15 @@ def finite_float(text: str) -> float:
 
 
 # Options generated from the config tree ------------------------------------------------
-def flag(name: str) -> str:
-    return "--" + name.replace("_", "-")
-
-
 def add_config_arguments(parser: argparse.ArgumentParser, cls: type,
                          only: tuple[str, ...] | None = None, title: str | None = None,
-                         defaults: dict[str, Any] | None = None) -> list[str]:
+                         defaults: dict[str, Any] | None = None,
+                         presets: dict[str, dict[str, Any]] | None = None) -> list[str]:
     """One `--field-name` option per field of the config dataclass `cls`, with the field's
     help, type and choices; a nested config's fields become options of their own group
     (flat names: `--scenario`, not `--env.scenario`). Unset options parse to None. Returns
     the dotted names added ("algo", "env.scenario", ...); `defaults` overrides the default
-    shown in the help."""
+    shown in the help; `presets` ({field: {preset: value}}) adds the presets' values."""
     group = parser.add_argument_group(title or f"{cls.__name__} options")
     hints = field_types(cls)
     added = []
@@ -117,7 +114,9 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type,
         else:
             kw["type"] = {int: integer, float: finite_float}.get(hint, str)
         if default is not None:
-            help_text += f" (default {_shown(default)})"
+            shown = [f"default {_shown(default)}"] + [
+                f"{name} {_shown(v)}" for name, v in (presets or {}).get(f.name, {}).items()]
+            help_text += f" ({'; '.join(shown)})"
         group.add_argument(flag(f.name), help=help_text, **kw)
         added.append(f.name)
     return added
@@ -152,60 +151,10 @@ def given_options(args: argparse.Namespace, names: list[str]) -> dict[str, Any]:
     return out
 
 
-def build_config(cls: type, given: dict[str, Any], base: Any = None) -> Any:
-    """`cls` (or `base` with replacements) from dotted-name values; one nested level."""
-    top = {k: v for k, v in given.items() if "." not in k}
-    nested: dict[str, dict] = {}
-    for key, value in given.items():
-        if "." in key:
-            outer, inner = key.split(".", 1)
-            nested.setdefault(outer, {})[inner] = value
-    if base is None:
-        hints = field_types(cls)
-        for outer, fields in nested.items():
-            top[outer] = base_type(hints[outer])[0](**fields)
-        return cls(**top)
-    for outer, fields in nested.items():
-        top[outer] = dataclasses.replace(getattr(base, outer), **fields)
-    return dataclasses.replace(base, **top)
-
-
-# Paths ---------------------------------------------------------------------------------
-def check_writable_dir(prog: str, path: Path, what: str) -> None:
-    """Exit with one line unless `path` is (or can be made) a writable folder. Creates
-    nothing: it checks the deepest existing ancestor."""
-    path = Path(path)
-    probe = path
-    while not probe.exists():
-        if probe.parent == probe:
-            break
-        probe = probe.parent
-    if probe.exists() and not probe.is_dir():
-        fail(prog, f"{what} {path} is unusable: {probe} is a file, not a folder")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        fail(prog, f"{what} {path} is unusable: {probe} is not writable")
-
-
-def check_new_output(prog: str, path: Path, what: str, overwrite: bool,
-                     names: list[str] | None = None) -> None:
-    """Exit with one line where writing `path` (or the `names` inside it) would replace
-    existing results, unless `overwrite`."""
-    check_writable_dir(prog, path, what)
-    if overwrite or not path.is_dir():
-        return
-    taken = ([n for n in names if (path / n).exists()] if names is not None
-             else sorted(p.name for p in path.iterdir()))
-    if taken:
-        fail(prog, f"{what} {path} already holds results ({', '.join(taken[:3])}"
-                   f"{', ...' if len(taken) > 3 else ''}); pass --overwrite to replace them "
-                   f"or choose another --out")
-
-
-def make_env(prog: str, fields: dict[str, Any]):
-    """The UAVNavEnv of these EnvConfig fields; a bad value exits with one line."""
-    import uavjax.envs as envs  # imported late: --help and bad input stay instant
-
+def run(prog: str, fn, *args, **kw) -> Any:
+    """What `fn(*args, **kw)` returns; a UsageError (bad input: uavjax.errors) printed as one
+    line, with exit code 2."""
     try:
-        return envs.UAVNavEnv(envs.EnvConfig(**fields))
-    except (ValueError, TypeError) as err:
+        return fn(*args, **kw)
+    except UsageError as err:
         fail(prog, str(err))

@@ -15,6 +15,8 @@ import types
 import typing
 from typing import Any
 
+from uavjax.errors import UsageError
+
 
 def option(default: Any, help: str, choices: tuple | None = None,  # noqa: A002
            **kw) -> Any:
@@ -49,16 +51,16 @@ def from_dict(cls: type, data: dict, where: str = "") -> Any:
     """Rebuild `cls` from `to_dict` output (after a JSON round trip); unknown keys and
     invalid values are a one-line ValueError."""
     if not isinstance(data, dict):
-        raise ValueError(f"config{where} must be a mapping, got {type(data).__name__}")
+        raise UsageError(f"config{where} must be a mapping, got {type(data).__name__}")
     hints = field_types(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - names)
     if unknown:
-        raise ValueError(f"unknown option(s) in config{where}: {', '.join(unknown)}")
+        raise UsageError(f"unknown option(s) in config{where}: {', '.join(unknown)}")
     kw = {}
     for name, value in data.items():
         hint, _ = base_type(hints[name])
-        if dataclasses.is_dataclass(hint) and value is not None:
+        if dataclasses.is_dataclass(hint) and value is not None and not isinstance(value, hint):
             value = from_dict(hint, value, f"{where}.{name}")
         elif typing.get_origin(hint) is tuple and isinstance(value, list):
             value = tuple(value)
@@ -76,3 +78,31 @@ def diff(a: Any, b: Any, prefix: str = "") -> list[tuple[str, Any, Any]]:
         elif x != y:
             out.append((prefix + f.name, x, y))
     return out
+
+
+def flag(name: str) -> str:
+    """The command-line option of a (dotted) field name: "env.target_xy_range" ->
+    "--target-xy-range" (uavjax.cli adds a nested config's fields without their prefix)."""
+    return "--" + name.split(".")[-1].replace("_", "-")
+
+
+def nest(flat: dict[str, Any]) -> dict[str, Any]:
+    """{"algo": .., "env.scenario": ..} -> {"algo": .., "env": {"scenario": ..}}."""
+    out: dict[str, Any] = {}
+    for key, value in flat.items():
+        outer, _, inner = key.partition(".")
+        if inner:
+            out.setdefault(outer, {})[inner] = value
+        else:
+            out[key] = value
+    return out
+
+
+def replace(config: Any, flat: dict[str, Any]) -> Any:
+    """`config` with the (dotted) fields of `flat` replaced, one nested level deep."""
+    fields = {}
+    for name, value in nest(flat).items():
+        nested = getattr(config, name)
+        fields[name] = (dataclasses.replace(nested, **value) if isinstance(value, dict)
+                        and dataclasses.is_dataclass(nested) else value)
+    return dataclasses.replace(config, **fields)

@@ -5,7 +5,7 @@
 or the time limit; an episode's numbers stop counting at its end. The same key gives the
 same targets and wind to every policy (a paired comparison): the wind's random stream lives
 in the env state and does not depend on the actions. `record=True` also keeps every
-episode's path (for the trajectory figures) and actions (examples/action_stats.py).
+episode's path (for the trajectory figures).
 """
 
 from __future__ import annotations
@@ -49,8 +49,6 @@ class EpisodeStats:
     """(num_episodes, 3): the (first) target."""
     path: jnp.ndarray | None = None
     """With `record=True`: (max_steps + 1, num_episodes, 3) positions, NaN after the end."""
-    actions: jnp.ndarray | None = None
-    """With `record=True`: (max_steps, num_episodes, action size) actions, NaN after the end."""
     layout: Any = None
     """In a random world: each episode's obstacles (uavjax.envs.worlds.Layout, batched)."""
 
@@ -95,9 +93,7 @@ def make_rollout(env: UAVNavEnv, policy: RolloutPolicy,
                              layout=state.info.get("layout"))
         if record:
             path = jnp.full((limit + 1, num_episodes, 3), jnp.nan)
-            stats = stats.replace(path=path.at[0].set(position(state.pipeline_state)),
-                                  actions=jnp.full((limit, num_episodes, env.action_size),
-                                                   jnp.nan))
+            stats = stats.replace(path=path.at[0].set(position(state.pipeline_state)))
         done = jnp.zeros((num_episodes,), bool)
 
         def cond(c):
@@ -120,9 +116,7 @@ def make_rollout(env: UAVNavEnv, policy: RolloutPolicy,
                 steps=stats.steps + live.astype(jnp.int32))
             if record:
                 pos = jnp.where(live[:, None], position(state.pipeline_state), jnp.nan)
-                act = jnp.where(live[:, None], action, jnp.nan)
-                stats = stats.replace(path=stats.path.at[t + 1].set(pos),
-                                      actions=stats.actions.at[t].set(act))
+                stats = stats.replace(path=stats.path.at[t + 1].set(pos))
             return t + 1, state, carry, done | (state.done > 0), stats
 
         _, _, _, done, stats = jax.lax.while_loop(

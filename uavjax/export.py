@@ -24,7 +24,8 @@ import argparse
 import json
 from pathlib import Path
 
-from uavjax import cli
+from uavjax import cli, paths
+from uavjax.errors import UsageError
 
 CARRY_NAMES = ("carry_c", "carry_h")  # flax's LSTM carry is (c, h)
 
@@ -65,17 +66,28 @@ def to_onnx(policy):
     return model
 
 
-def export(run_dir: str | Path, out: str | Path) -> Path:
+def export(run_dir: str | Path, out: str | Path, overwrite: bool = False) -> Path:
     """Write the ONNX model of the run's latest policy to `out`; returns `out`. Raises
-    checkpoint.CheckpointError for an unusable run directory."""
-    import onnx
-
+    UsageError (one line) for an unusable run directory or output, or an existing `out`
+    without `overwrite`."""
+    out = Path(out)
+    if not Path(run_dir).is_dir():
+        raise UsageError(f"run directory not found: {run_dir}")
+    if out.is_dir():
+        raise UsageError(f"--out {out} is a folder; name the .onnx file to write")
+    paths.check_writable_dir(out.parent, "output folder")
+    if out.exists() and not overwrite:
+        raise UsageError(f"{out} exists; pass --overwrite to replace it")
+    try:
+        import onnx
+    except ImportError:
+        raise UsageError('ONNX export needs the export extra: pip install -e ".[export]"'
+                         ) from None
     from uavjax.policy import load_policy
 
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     model = to_onnx(load_policy(run_dir))
     onnx.checker.check_model(model)
+    out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")
     onnx.save(model, str(tmp))
     tmp.replace(out)  # atomic: a killed export leaves no half-written model
@@ -90,25 +102,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="the .onnx file to write (default RUN_DIR/policy.onnx)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing file")
     args = parser.parse_args(argv)
-    out = args.out or args.run_dir / "policy.onnx"
-    if not args.run_dir.is_dir():
-        cli.fail(parser.prog, f"run directory not found: {args.run_dir}")
-    if out.is_dir():
-        cli.fail(parser.prog, f"--out {out} is a folder; name the .onnx file to write")
-    cli.check_writable_dir(parser.prog, out.parent, "output folder")
-    if out.exists() and not args.overwrite:
-        cli.fail(parser.prog, f"{out} exists; pass --overwrite to replace it")
-    try:
-        import jax2onnx  # noqa: F401
-        import onnx  # noqa: F401
-    except ImportError:
-        cli.fail(parser.prog, 'ONNX export needs the export extra: pip install -e ".[export]"')
-    from uavjax import checkpoint
-
-    try:
-        export(args.run_dir, out)
-    except checkpoint.CheckpointError as err:
-        cli.fail(parser.prog, str(err))
+    out = cli.run(parser.prog, export, args.run_dir, args.out or args.run_dir / "policy.onnx",
+                  args.overwrite)
     print(f"wrote {out}")
     return 0
 

@@ -157,6 +157,17 @@ def world_figure(panels: list[tuple[str, object]], env_config, trials: int = 4):
     return fig
 
 
+def wilson_interval(p: np.ndarray, n: np.ndarray, z: float = 1.96
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """The Wilson score interval (95 % at z = 1.96) of success rates `p` over `n` trials
+    each: (low, high), which always hold `p` (where p is 0 or 1 rounding would put a bound
+    a hair past it)."""
+    p, n = np.asarray(p, float), np.asarray(n, float)
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return np.minimum(centre - half, p), np.maximum(centre + half, p)
+
+
 def plot_obstacle_success(results: list, out: Path) -> Path:
     """Success against the obstacle count of the world, one line per approach (the
     `success_by_obstacles` of each evaluation's metrics), with 95 % Wilson intervals."""
@@ -167,12 +178,9 @@ def plot_obstacle_success(results: list, out: Path) -> Path:
         n = r.metrics["trials_by_obstacles"]
         ks = sorted(by)
         p = np.array([by[k] for k in ks])
-        m = np.array([n[k] for k in ks], float)
-        z = 1.96  # Wilson score interval
-        centre = (p + z * z / (2 * m)) / (1 + z * z / m)
-        half = z * np.sqrt(p * (1 - p) / m + z * z / (4 * m * m)) / (1 + z * z / m)
+        low, high = wilson_interval(p, np.array([n[k] for k in ks]))
         shift = 0.1 * (i - (len(results) - 1) / 2)  # side by side, not on top
-        ax.errorbar(np.asarray(ks) + shift, p, yerr=[p - (centre - half), (centre + half) - p],
+        ax.errorbar(np.asarray(ks) + shift, p, yerr=[p - low, high - p],
                     marker="o", capsize=3, label=f"{r.label} ({100 * r.metrics['success']:.0f} %)")
     ax.set(xlabel="obstacles in the world", ylabel="success", ylim=(-0.02, 1.02))
     ax.grid(alpha=0.3)

@@ -29,6 +29,8 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from uavjax.errors import UsageError
+
 AXIS = "batch"
 
 
@@ -39,7 +41,7 @@ def make_mesh(devices: int | None = None) -> Mesh | None:
     available = jax.devices()
     n = len(available) if devices is None else int(devices)
     if not 1 <= n <= len(available):
-        raise ValueError(f"--devices must be in 1..{len(available)} (the {jax.default_backend()}"
+        raise UsageError(f"--devices must be in 1..{len(available)} (the {jax.default_backend()}"
                          f" devices here), got {devices}")
     return None if n == 1 else Mesh(np.array(available[:n]), (AXIS,))
 
@@ -51,7 +53,7 @@ def split_axis(mesh: Mesh, seeds: int, num_envs: int) -> int:
         return 0
     if num_envs % n == 0:
         return 1
-    raise ValueError(f"cannot split {seeds} seed(s) x {num_envs} envs over {n} devices: make "
+    raise UsageError(f"cannot split {seeds} seed(s) x {num_envs} envs over {n} devices: make "
                      f"--num-envs or the number of seeds a multiple of {n} (or --devices 1)")
 
 
@@ -70,8 +72,7 @@ def state_shardings(mesh: Mesh, ts: Any) -> Any:
     return ts.replace(params=every(ts.params, replicated), opt=every(ts.opt, replicated),
                       env_state=every(ts.env_state, per_env), carry=every(ts.carry, per_env),
                       first=per_env, buffer=buffer, rng=every(ts.rng, replicated),
-                      env_steps=replicated, updates=replicated, ep_return=per_env,
-                      noise=every(ts.noise, per_env))
+                      env_steps=replicated, updates=replicated, ep_return=per_env)
 
 
 def constrain_state(mesh: Mesh | None, ts: Any) -> Any:

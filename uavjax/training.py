@@ -35,12 +35,13 @@ from tqdm import tqdm
 
 import uavjax.envs as envs
 from uavjax import checkpoint, evaluation, sharding
-from uavjax.agents import her
 from uavjax.agents.config import TrainConfig
 from uavjax.agents.learner import Agent, AgentOptState, AgentParams, make_agent
 from uavjax.agents.networks import Carry, reset_carry
 from uavjax.agents.replay import Transition, make_buffer
 from uavjax.checkpoint import group_seeds, seed_dir
+from uavjax.envs import scene
+from uavjax.errors import UsageError
 from uavjax.runlog import WINDOW, RunLog, last_progress_row, read_episodes
 
 # Learner metrics, averaged over a chunk's updates.
@@ -70,9 +71,6 @@ class TrainingState:
     """Vectorised env steps taken (transitions / num_envs)."""
     updates: jnp.ndarray
     ep_return: jnp.ndarray
-    noise: jnp.ndarray | None = None
-    """(num_envs, 3) td3/ddpg's exploration noise, where it is correlated in time
-    (`expl_noise_corr`); None otherwise (so older checkpoints keep their layout)."""
 
 
 @dataclasses.dataclass
@@ -88,9 +86,9 @@ class Trainer:
 
     def __post_init__(self):
         cfg = self.config
-        self.train_env = envs.wrap_for_training(self.env, keep_pose=cfg.relabels)
+        self.train_env = envs.wrap_for_training(self.env)
         self.buffer = make_buffer(cfg.num_envs, cfg.buffer_size, cfg.batch_size // cfg.seq_len,
-                                  cfg.buffer_length)
+                                  cfg.sample_length)
         self.chunk = jax.jit(self._chunk, donate_argnums=0)
         self._init_jit = jax.jit(self._init)
         # The periodic evaluation of every seed's actor on its own episode set, in the task's
@@ -137,17 +135,13 @@ class Trainer:
         obs0 = env_state.obs[0, 0]
         example = Transition(obs=obs0, action=jnp.zeros(3), reward=jnp.zeros(()),
                              terminal=jnp.zeros(()), next_obs=obs0, first=jnp.zeros(()),
-                             carry=self.agent.initial_carry(),
-                             pose=jnp.zeros(8) if cfg.relabels else None)
+                             carry=self.agent.initial_carry())
         buffer = jax.vmap(lambda _: self.buffer.init(example))(jnp.arange(seeds))
         zeros = jnp.zeros((seeds,), jnp.int32)
         ts = TrainingState(params=params, opt=opt, env_state=env_state, carry=carry,
                            first=jnp.ones((seeds, cfg.num_envs)), buffer=buffer, rng=rng,
                            env_steps=zeros, updates=zeros,
                            ep_return=jnp.zeros((seeds, cfg.num_envs)))
-        if cfg.correlated_noise:  # its own stream: the other keys stay those of any run
-            ts = ts.replace(noise=jax.vmap(lambda k: self.agent.initial_noise(
-                jax.random.fold_in(k, 0x0015E), (cfg.num_envs,)))(keys))
         # Distinct buffers for every leaf (targets start equal to the online nets), since
         # the chunk donates the whole state; none weakly typed (a Python scalar's type), so
         # that a state restored from a checkpoint or after a chunk has the same types and
@@ -181,25 +175,17 @@ class Trainer:
         rng, k_act, k_rand, k_learn = jnp.moveaxis(
             jax.vmap(lambda k: jax.random.split(k, 4))(ts.rng), 1, 0)
         warmup = ts.env_steps[0] * cfg.num_envs < cfg.learning_starts
-        noise = None
-        if cfg.correlated_noise:  # the noise moves on in warm-up too, and across episodes
-            noise = jax.vmap(agent.next_noise)(ts.noise, k_act)
         action, carry = jax.vmap(functools.partial(agent.act, explore=True))(
-            ts.params.actor, ts.env_state.obs, ts.carry, k_act, noise=noise)
+            ts.params.actor, ts.env_state.obs, ts.carry, k_act)
         uniform = jax.vmap(lambda k: jax.random.uniform(k, action.shape[1:], minval=-1.0,
                                                         maxval=1.0))(k_rand)
         action = jnp.where(warmup, uniform, action)
         state = self._env(self.train_env.step, ts.env_state, action)
         done = state.done
-        pose = None
-        if cfg.relabels:  # the pose at obs (before the step) and at next_obs (before a reset)
-            pose = jnp.concatenate([self._env(jax.vmap(self.env.pose),
-                                              ts.env_state.pipeline_state),
-                                    state.info["final_pose"]], axis=-1)
         transition = Transition(
             obs=ts.env_state.obs, action=action, reward=state.reward,
             terminal=done * (1.0 - state.info["truncation"]),
-            next_obs=state.info["final_obs"], first=ts.first, carry=ts.carry, pose=pose)
+            next_obs=state.info["final_obs"], first=ts.first, carry=ts.carry)
         buffer = jax.vmap(self.buffer.add)(ts.buffer,
                                            jax.tree.map(lambda x: x[:, :, None], transition))
         ep_return = ts.ep_return + state.reward
@@ -214,7 +200,7 @@ class Trainer:
         ts = ts.replace(params=params, opt=opt, env_state=state,
                         carry=reset_carry(carry, done > 0), first=done, buffer=buffer,
                         rng=rng, env_steps=ts.env_steps + 1, updates=updates,
-                        ep_return=jnp.where(done > 0, 0.0, ep_return), noise=noise)
+                        ep_return=jnp.where(done > 0, 0.0, ep_return))
         return ts, {**episode, **metrics, "learned": learn.astype(jnp.float32)}
 
     def _learn(self, params, opt, buffer, key, updates):
@@ -224,7 +210,7 @@ class Trainer:
             params, opt, updates = carry
             k_sample, k_critic, k_actor = jnp.moveaxis(
                 jax.vmap(lambda k: jax.random.split(k, 3))(k), 1, 0)
-            seq = jax.vmap(self._sample)(buffer, k_sample)
+            seq = jax.vmap(lambda b, k: self.buffer.sample(b, k).experience)(buffer, k_sample)
             params, opt, m = jax.vmap(agent.critic_step)(params, opt, seq, k_critic)
             (params, opt), actor_loss = jax.lax.cond(
                 agent.actor_due(updates[0]),
@@ -237,14 +223,6 @@ class Trainer:
                                      )(key), 1, 0)
         (params, opt, updates), m = jax.lax.scan(one, (params, opt, updates), keys)
         return params, opt, updates, jax.tree.map(lambda x: jnp.mean(x, axis=0), m)
-
-    def _sample(self, buffer, key) -> Transition:
-        """One seed's batch of replayed sequences (hindsight-relabelled: uavjax.agents.her)."""
-        cfg = self.config
-        if not cfg.relabels:
-            return self.buffer.sample(buffer, key).experience
-        return her.sample(buffer, key, cfg.batch_size // cfg.seq_len, cfg.sample_length,
-                          cfg.her_horizon, cfg.her_ratio, self.env.config)
 
     def _no_learn(self, params, opt, buffer, key, updates):
         zeros = jnp.zeros(updates.shape)
@@ -282,7 +260,7 @@ def stack_states(states: Sequence[Any]) -> Any:
 
 def make_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None,
                  devices: int | None = 1) -> Trainer:
-    """Trainer of a resolved config, in `env` (default: the UAVNavEnv of `config.env`),
+    """Trainer of a config, in `env` (default: the UAVNavEnv of `config.env`),
     its batch split over `devices` devices (None: all; uavjax.sharding)."""
     env = env if env is not None else envs.UAVNavEnv(config.env)
     return Trainer(config=config, env=env, agent=make_agent(config, env.config),
@@ -291,7 +269,7 @@ def make_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None,
 
 def shared_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None,
                    devices: int | None = None) -> Trainer:
-    """The Trainer that `train` and `train_group` use for `config` (resolved), kept per
+    """The Trainer that `train` and `train_group` use for `config`, kept per
     config less its seed, length, evaluation period, init_from, keep_checkpoints and
     curriculum (the trainer takes the seed as an argument; the others belong to the Python
     loop, the initial state and the checkpoints): runs of one shape in one process (a
@@ -326,14 +304,14 @@ def train(config: TrainConfig, run_dir: str | Path, resume: bool = False,
     """Train (or, with `resume`, continue) the run of `config.seed` in `run_dir`; returns
     the last eval row.
 
-    Raises checkpoint.CheckpointError for a missing/mismatched checkpoint or an unusable
-    run directory, checkpoint.CheckpointWriteError when a checkpoint cannot be written,
-    and NonFiniteError when losses or parameters stop being finite. `env` replaces the
-    config's UAVNavEnv (the tests train in a stub env). `devices`: how many devices the
-    batch is split over (default all; uavjax.sharding), ValueError when it cannot be.
+    Raises UsageError (checkpoint.CheckpointError among them) for what `prepare` refuses,
+    checkpoint.CheckpointWriteError when a checkpoint cannot be written, and NonFiniteError
+    when losses or parameters stop being finite. `env` replaces the config's UAVNavEnv (the
+    tests train in a stub env). `devices`: how many devices the batch is split over
+    (default all; uavjax.sharding).
     """
-    return _run(config.resolve(), [config.seed], [Path(run_dir)], resume, progress, env,
-                devices)[0]
+    return execute(prepare(config, [config.seed], [Path(run_dir)], resume, devices, env),
+                   progress, env, devices)[0]
 
 
 def train_group(config: TrainConfig, seeds: Sequence[int], group_dir: str | Path,
@@ -345,27 +323,47 @@ def train_group(config: TrainConfig, seeds: Sequence[int], group_dir: str | Path
     of them hold. Returns each seed's last eval row; raises as `train`."""
     seeds = [int(s) for s in seeds]
     if not seeds or len(set(seeds)) != len(seeds):
-        raise ValueError(f"seeds must be distinct and at least one, got {seeds}")
-    group_dir = Path(group_dir)
-    return _run(config.resolve(), seeds, [seed_dir(group_dir, s) for s in seeds], resume,
-                progress, env, devices)
+        raise UsageError(f"seeds must be distinct and at least one, got {seeds}")
+    dirs = [seed_dir(group_dir, s) for s in seeds]
+    return execute(prepare(config, seeds, dirs, resume, devices, env), progress, env,
+                   devices)
 
 
 def check_devices(devices: int | None, seeds: int, num_envs: int) -> None:
-    """ValueError (one line) unless `seeds` x `num_envs` can be split over `devices`."""
+    """UsageError (one line) unless `seeds` x `num_envs` can be split over `devices`."""
     mesh = sharding.make_mesh(devices)
     if mesh is not None:
         sharding.split_axis(mesh, seeds, num_envs)
 
 
-def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
-         progress: bool, env: envs.UAVNavEnv | None, devices: int | None) -> list[dict]:
-    check_devices(devices, len(seeds), cfg.num_envs)
-    configs = [dataclasses.replace(cfg, seed=s) for s in seeds]
-    resume_step = None
+@dataclasses.dataclass(frozen=True)
+class Run:
+    """A run (one seed, or a group of seeds) checked by `prepare` and ready to `execute`."""
+
+    config: TrainConfig
+    seeds: list[int]
+    run_dirs: list[Path]
+    resume_step: int | None
+    """The step it continues from (None: a new run)."""
+    sources: list[Path] | None
+    """The run each seed fine-tunes from (init_from), or None."""
+
+
+def prepare(config: TrainConfig, seeds: Sequence[int], run_dirs: Sequence[Path],
+            resume: bool, devices: int | None = None,
+            env: envs.UAVNavEnv | None = None) -> Run:
+    """Every check of a run before anything is compiled or written, each a one-line
+    UsageError: the device split; for `resume`, that each run directory holds a checkpoint
+    of this config (`checkpoint.check_resume`: only total_steps and keep_checkpoints may
+    differ); for a new run, that no run directory holds a run yet and that init_from's
+    runs can start these seeds (`checkpoint.check_learner_source`); that the config's env
+    can be built (its MJCF, where `env` does not replace it)."""
+    seeds, run_dirs = [int(s) for s in seeds], [Path(d) for d in run_dirs]
+    check_devices(devices, len(seeds), config.num_envs)
+    resume_step, sources = None, None
     if resume:
-        for c, run_dir in zip(configs, run_dirs):
-            checkpoint.check_compatible(checkpoint.read_config(run_dir), c, run_dir)
+        for s, run_dir in zip(seeds, run_dirs):
+            checkpoint.check_resume(run_dir, dataclasses.replace(config, seed=s))
         resume_step = checkpoint.common_step(run_dirs)
     else:
         for run_dir in run_dirs:
@@ -373,7 +371,21 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
                 raise checkpoint.CheckpointError(
                     f"{run_dir} already holds a run; continue it with --resume or choose "
                     "another --run-dir")
-    sources = learner_sources(cfg, seeds) if cfg.init_from and not resume else None
+        if config.init_from:
+            sources = learner_source_runs(config.init_from, seeds)
+            for run in sources:
+                checkpoint.check_learner_source(run, config)
+    if env is None and config.env.xml_path:  # a missing or malformed MJCF: one line, now
+        scene.load_model(config.env.xml_path)
+    return Run(config, seeds, run_dirs, resume_step, sources)
+
+
+def execute(run: Run, progress: bool = True, env: envs.UAVNavEnv | None = None,
+            devices: int | None = None) -> list[dict]:
+    """Train a prepared run to its end; each seed's last eval row."""
+    cfg, seeds, run_dirs, resume_step = run.config, run.seeds, run.run_dirs, run.resume_step
+    resume = resume_step is not None
+    configs = [dataclasses.replace(cfg, seed=s) for s in seeds]
     for run_dir in run_dirs:
         try:
             run_dir.mkdir(parents=True, exist_ok=True)
@@ -388,8 +400,8 @@ def _run(cfg: TrainConfig, seeds: list[int], run_dirs: list[Path], resume: bool,
     # (the first episodes' targets are the curriculum's; params, buffer and keys the same)
     ts = (trainer if stage is None else stage).init(seeds)
     eval_keys = trainer.eval_keys(seeds)
-    if sources:
-        ts = sharding.place_state(trainer.mesh, _init_learners(sources, seeds, ts))
+    if run.sources:
+        ts = sharding.place_state(trainer.mesh, _init_learners(run.sources, seeds, ts))
     if resume:
         note = lambda line: print(f"note: {line}", file=sys.stderr)  # noqa: E731
         states = []
@@ -487,16 +499,6 @@ def learner_source_runs(init_from: str | Path, seeds: Sequence[int]) -> list[Pat
     source = Path(init_from)
     group = group_seeds(source)
     return [seed_dir(source, s) if s in group else source for s in seeds]
-
-
-def learner_sources(cfg: TrainConfig, seeds: Sequence[int]) -> list[Path]:
-    """The run each seed fine-tunes from (`learner_source_runs`), each checked
-    (`checkpoint.check_learner_source`: one CheckpointError line) before anything is
-    compiled."""
-    runs = learner_source_runs(cfg.init_from, seeds)
-    for run in runs:
-        checkpoint.check_learner_source(run, cfg)
-    return runs
 
 
 def _init_learners(sources: list[Path], seeds: list[int], ts: TrainingState) -> TrainingState:

@@ -28,12 +28,13 @@ from flax import struct
 
 from uavjax.envs import lidar, worlds
 from uavjax.envs import scene as scene_xml
+from uavjax.errors import UsageError
 
 WALLS = ("wall_px", "wall_nx", "wall_py", "wall_ny", "ceiling")
 NEAR = 1.0  # m: rays shorter than this are drawn red
 
 
-class RenderError(RuntimeError):
+class RenderError(UsageError):
     """No offscreen OpenGL context (one line, with what to set)."""
 
 

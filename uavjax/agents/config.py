@@ -10,164 +10,128 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 from uavjax.configtree import from_dict, option, to_dict
 from uavjax.envs.config import EnvConfig
+from uavjax.errors import UsageError
 
 ALGOS = ("td3", "sac", "ddpg")
 NETS = ("lstm", "mlp")
 MATMUL_DTYPES = ("float32", "bfloat16")
 
-# The paper's approaches as presets of the tree: paper name -> TrainConfig fields.
+# The network's own replay settings: an LSTM actor replays sequences with a burn-in, an MLP
+# single transitions. Every preset starts from these.
+NET_PRESETS = {"lstm": {"seq_len": 8, "burn_in": 4}, "mlp": {"seq_len": 1, "burn_in": 0}}
+# The actor network of an algorithm when none is given (the paper's pairings).
+DEFAULT_NET = {"td3": "lstm", "sac": "lstm", "ddpg": "mlp"}
+# The paper's approaches as named presets of the tree: paper name -> TrainConfig fields (on
+# top of NET_PRESETS and the field defaults). `approach_config` applies them; train.py's
+# --algo/--net pick the preset of that pair, and its --help lists them.
 APPROACHES = {
     "3DDC-D": {"algo": "td3", "net": "lstm"},
-    "3DDC-S": {"algo": "sac", "net": "lstm"},
+    "3DDC-S": {"algo": "sac", "net": "lstm", "tau": 0.02, "critic_lr": 1e-3},
     "3DNDRL-D": {"algo": "ddpg", "net": "mlp"},
     "3DNDRL-S": {"algo": "sac", "net": "mlp"},
 }
 # The paper's training sweep (`train.py --paper`): transitions per approach and scenario,
-# navigation task, wind on, chosen from the measured curves of RESULTS.md (each a little
-# past where its evaluation first held >= 90 %; docs/design.md, "The paper's sweep").
-# 3DDC-D in scenario 1: 1 M, since two of three seeds were still rising at 600 000.
+# navigation task, wind on (docs/design.md, "The paper's sweep").
 PAPER_BUDGETS = {
     ("3DDC-D", 1): 1_000_000, ("3DDC-S", 1): 600_000,
     ("3DNDRL-D", 1): 600_000, ("3DNDRL-S", 1): 600_000,
     ("3DDC-D", 2): 2_000_000, ("3DDC-S", 2): 1_500_000,
     ("3DNDRL-D", 2): 1_000_000, ("3DNDRL-S", 2): 1_000_000,
 }
+# Fields of earlier uavjax versions, and the value at which a run of theirs trained as this
+# version does (from_json drops them there and refuses a run that used them otherwise).
+REMOVED_FIELDS = {"her_ratio": 0.0, "her_horizon": None, "expl_noise_corr": 0.0,
+                  "critic_layer_norm": False}
 _f = option  # short, for the many fields below
 
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
-    """Training configuration; `resolve()` fills the defaults that depend on algo and net."""
+    """Training configuration, validated when made (a bad value is a one-line ValueError).
+    The defaults are 3DDC-D's; `approach_config` builds the config of any approach."""
 
-    algo: str = _f("td3", "td3 (3DDC-D), sac (3DDC-S / 3DNDRL-S) or ddpg (3DNDRL-D)",
-                   choices=ALGOS)
-    net: str | None = _f(None, "actor network; default lstm (td3, sac), mlp (ddpg)",
-                         choices=NETS)
-    seq_len: int | None = _f(None, "replayed sequence length L (lstm; 1 = the authors' "
-                             "memoryless LSTM: td3, scenario 2, 90 % at a median of 907 k "
-                             "transitions over 3 seeds, 8 at 1.61 M on one; RESULTS.md); "
-                             "default 8 for lstm, 1 for mlp")
-    burn_in: int | None = _f(None, "steps before each sequence that only warm the LSTM state; "
-                             "default 4 for lstm with L > 1, else 0")
-
-    n_step: int = _f(1, "n-step returns: each target sums up to n rewards before it "
-                     "bootstraps (1 = the one-step target of TD3/SAC/DDPG; 3 measured "
-                     "slower for 3DDC-D in scenario 2, RESULTS.md)")
-
-    her_ratio: float = _f(0.0, "hindsight relabelling (HER's future strategy, "
-                          "uavjax.agents.her): the fraction of replayed sequences whose "
-                          "target becomes a position the drone reached later in the same "
-                          "episode; 0 = off (nav task with one target per episode; 0.5 "
-                          "measured slower for 3DDC-S in scenario 2, RESULTS.md)")
-    her_horizon: int = _f(100, "hindsight relabelling: the relabelled target is reached at "
-                          "most this many steps after a sequence's last step")
+    algo: str = _f("td3", "learning algorithm: td3, sac or ddpg", choices=ALGOS)
+    net: str = _f("lstm", "actor network: lstm (an LSTM whose state runs through each "
+                  "episode) or mlp", choices=NETS)
+    seq_len: int = _f(8, "length L of the replayed sequences an lstm actor learns on (1: "
+                      "the authors' memoryless LSTM, fed one step from a zero state); 1 for "
+                      "an mlp")
+    burn_in: int = _f(4, "steps before each replayed sequence that only warm the LSTM "
+                      "state (no loss on them); 0 for an mlp, and unless given for seq_len 1")
+    n_step: int = _f(1, "n-step returns: each critic target sums up to n rewards before it "
+                     "bootstraps (1: the one-step target of TD3, SAC and DDPG)")
 
     env: EnvConfig = _f(EnvConfig(), "the environment trained in")
     curriculum_steps: int = _f(0, "a curriculum of target distance: the first this many "
                                "transitions are trained with the navigation targets drawn "
                                "within --curriculum-xy-range (x and y) instead of "
                                "--target-xy-range, the rest with the env as given (the "
-                               "evaluation always flies the env as given); 0 = none")
+                               "evaluation always flies the env as given); 0: none")
     curriculum_xy_range: float = _f(2.0, "curriculum: the x-y target range (m) of its first "
                                     "--curriculum-steps transitions")
 
     # Sizes.
-    seed: int = _f(0, "seed of everything (same seed, same numbers on CPU)")
-    total_steps: int = _f(3_000_000, "transitions to collect")
-    num_envs: int = _f(64, "parallel envs (256 with --updates-per-step 8 measured no faster "
-                       "to 90 %: sac, scenario 2, one seed; RESULTS.md)")
-    chunk_steps: int = _f(25, "vectorised env steps per jitted call (progress bar period)")
+    seed: int = _f(0, "seed of everything (same seed, same numbers on one CPU)")
+    total_steps: int = _f(3_000_000, "transitions to collect (env steps summed over the "
+                          "parallel envs)")
+    num_envs: int = _f(64, "parallel envs")
+    chunk_steps: int = _f(25, "vectorised env steps per jitted call (the progress bar's "
+                          "period)")
     updates_per_step: int = _f(4, "gradient updates per vectorised env step")
     batch_size: int = _f(256, "transitions per gradient update (sequences x L)")
     buffer_size: int = _f(500_000, "replay capacity in transitions")
-    learning_starts: int = _f(10_000, "transitions of uniform random actions before learning")
+    learning_starts: int = _f(10_000, "transitions of uniform random actions before "
+                              "learning starts")
 
-    # Optimisation (authors' code: Adam 3e-4, batch 256, gamma 0.99).
+    # Optimisation.
     actor_lr: float = _f(3e-4, "Adam learning rate of the actor")
-    critic_lr: float | None = _f(None, "Adam learning rate of the critic; default 1e-3 for "
-                                 "sac with the lstm actor (3DDC-S: 90 % sooner than at 3e-4 "
-                                 "on 4 of 6 seeds, later on 1; RESULTS.md), else 3e-4")
+    critic_lr: float = _f(3e-4, "Adam learning rate of the critics")
     gamma: float = _f(0.99, "discount")
-    tau: float | None = _f(None, "target network step size (optax.incremental_update); "
-                           "default 0.02 for sac with the lstm actor (3DDC-S: 504 k transitions "
-                           "to 90 % against 705 k at 0.005, 3 seeds), else 0.005 (td3 at "
-                           "0.02 measured slower)")
+    tau: float = _f(0.005, "target network step size (optax.incremental_update)")
     policy_delay: int = _f(2, "td3: critic updates per actor and target update")
-    policy_noise: float = _f(0.2, "td3: target policy smoothing noise std")
-    noise_clip: float = _f(0.5, "td3: target policy smoothing clip")
-    expl_noise: float = _f(0.1, "td3/ddpg: Gaussian exploration noise std")
-    expl_noise_max: float | None = _f(None, "td3/ddpg: explore each env at its own noise "
-                                      "std, spread evenly over the envs from --expl-noise "
-                                      "to this (FastTD3's mixed noise scales, fixed per env); "
-                                      "default: every env at --expl-noise")
-    expl_noise_corr: float = _f(0.0, "td3/ddpg: correlation of each env's exploration noise "
-                                "from one control step to the next (an AR(1), i.e. discrete "
-                                "Ornstein-Uhlenbeck, process whose stationary std is the "
-                                "Gaussian's); default 0: independent draws, as TD3")
-    preact_bound: float | None = _f(None, "td3/ddpg: add to the actor loss the mean square of "
-                                    "its pre-tanh outputs beyond +-this, so that no command "
-                                    "stays saturated where tanh's gradient vanishes (a stuck "
-                                    "3DDC-D seed held its forward command at -1, hovering); "
-                                    "default: no penalty, as TD3")
+    policy_noise: float = _f(0.2, "td3: std of the target policy smoothing noise")
+    noise_clip: float = _f(0.5, "td3: clip of the target policy smoothing noise")
+    expl_noise: float = _f(0.1, "td3/ddpg: std of the Gaussian exploration noise")
+    expl_noise_max: float | None = _f(None, "td3/ddpg: FastTD3's mixed exploration noise: "
+                                      "env i of N explores at its own std, spread evenly "
+                                      "from --expl-noise to this (fixed per env); unset: "
+                                      "every env at --expl-noise")
+    preact_bound: float | None = _f(None, "td3/ddpg: add to the actor loss the mean square "
+                                    "of its pre-tanh outputs beyond +-this, so that no "
+                                    "command stays saturated where tanh's gradient "
+                                    "vanishes; unset: no penalty")
     alpha_lr: float = _f(3e-4, "sac: learning rate of the entropy temperature")
     init_alpha: float = _f(0.1, "sac: initial entropy temperature")
-    target_entropy: float = _f(-3.0, "sac: target entropy")
+    target_entropy: float = _f(-3.0, "sac: target entropy of the automatic temperature")
 
     # Networks.
     lstm_size: int = _f(32, "LSTM cells of the lstm actor")
-    mlp_hidden: int = _f(512, "width of the MLP layers (actor 3 layers; critic 2 beside an "
-                         "lstm actor, 3 beside an mlp one)")
-    critic_layer_norm: bool = _f(False, "LayerNorm after each hidden layer of the critics "
-                                 "(before the ReLU, as in BRO's critics; measured 1.25 times "
-                                 "slower to 90 %: sac, scenario 2, one seed; RESULTS.md)")
-    matmul_dtype: str = _f("float32", "operands of the MLP layers' matmuls: bfloat16 = "
-                           "bfloat16 operands, float32 accumulation, results, parameters "
-                           "and gradients (about 3 times faster matmuls on a CPU with "
-                           "AVX-512-BF16/AMX; BENCHMARKS.md)", choices=MATMUL_DTYPES)
+    mlp_hidden: int = _f(512, "width of the MLP layers (actor: 3 layers; critic: 2 beside "
+                         "an lstm actor, 3 beside an mlp one)")
+    matmul_dtype: str = _f("float32", "operands of the MLP layers' matmuls: bfloat16 "
+                           "rounds them to bfloat16 and accumulates, returns and trains in "
+                           "float32 (faster only on a CPU with native bfloat16: "
+                           "AVX-512-BF16, AMX)", choices=MATMUL_DTYPES)
 
     # Fine-tuning.
-    init_from: str | None = _f(None, "fine-tune: start from the networks, target networks and "
-                               "optimiser states of this run's latest checkpoint (its algo, "
-                               "net and widths unless given; fresh envs and replay buffer, "
-                               "step 0)")
+    init_from: str | None = _f(None, "fine-tune: start from the networks, target networks "
+                               "and optimiser states of this run's latest checkpoint (its "
+                               "algo, net and widths unless given; fresh envs and replay "
+                               "buffer, step 0)")
 
     # Evaluation and logging.
     eval_every: int = _f(100_000, "transitions between evaluations, logs and checkpoints")
     eval_episodes: int = _f(64, "deterministic evaluation episodes (a fixed seeded set)")
-    keep_checkpoints: bool = _f(False, "keep every checkpoint, not only the last two (all but "
-                                "the latest without the replay buffer, about 4 MB each at "
-                                "the defaults): to choose one later on a validation set "
-                                "(eval.py --choose, then --step N)")
+    keep_checkpoints: bool = _f(False, "keep every checkpoint, not only the last two (all "
+                                "but the latest without the replay buffer): to choose one "
+                                "later on a validation set (eval.py --choose, then --step)")
 
-    def resolve(self) -> "TrainConfig":
-        """Fill algo/net-dependent defaults and validate; one-line ValueError on bad values."""
-        if self.algo not in ALGOS:
-            raise ValueError(f"unknown algorithm {self.algo!r}: choose one of {ALGOS}")
-        net = self.net or ("mlp" if self.algo == "ddpg" else "lstm")
-        if net not in NETS:
-            raise ValueError(f"unknown network {net!r}: choose one of {NETS}")
-        seq_len = self.seq_len if self.seq_len is not None else (8 if net == "lstm" else 1)
-        if net == "mlp" and seq_len != 1:
-            raise ValueError("--seq-len applies to the lstm actor; an mlp replays single "
-                             "transitions")
-        burn_in = self.burn_in
-        if burn_in is None:
-            burn_in = 4 if net == "lstm" and seq_len > 1 else 0
-        if not isinstance(self.env, EnvConfig):
-            raise ValueError(f"env must be an EnvConfig, got {type(self.env).__name__}")
-        # 3DDC-S's measured defaults (RESULTS.md): tau from "A faster target critic for
-        # 3DDC-S", critic_lr from "Hindsight relabelling, ... and a faster critic for 3DDC-S"
-        sac_lstm = self.algo == "sac" and net == "lstm"
-        tau = self.tau if self.tau is not None else (0.02 if sac_lstm else 0.005)
-        critic_lr = self.critic_lr if self.critic_lr is not None else (
-            1e-3 if sac_lstm else 3e-4)
-        cfg = dataclasses.replace(self, net=net, seq_len=seq_len, burn_in=burn_in, tau=tau,
-                                  critic_lr=critic_lr)
-        cfg._validate()
-        return cfg
+    def __post_init__(self):
+        self._validate()
 
     @property
     def memoryless(self) -> bool:
@@ -179,23 +143,6 @@ class TrainConfig:
         """Steps per replayed sequence: burn-in + L + (n_step - 1), the last ones only for
         the n-step targets."""
         return self.burn_in + self.seq_len + self.n_step - 1
-
-    @property
-    def correlated_noise(self) -> bool:
-        """Whether acting keeps an exploration-noise state per env (td3/ddpg with
-        `expl_noise_corr` > 0; the TrainingState's `noise`)."""
-        return self.algo != "sac" and self.expl_noise_corr > 0
-
-    @property
-    def relabels(self) -> bool:
-        """Whether replayed sequences are hindsight-relabelled (uavjax.agents.her)."""
-        return self.her_ratio > 0
-
-    @property
-    def buffer_length(self) -> int:
-        """Steps per sequence read from the buffer: `sample_length`, and `her_horizon` more
-        for hindsight relabelling."""
-        return self.sample_length + (self.her_horizon if self.relabels else 0)
 
     @property
     def curriculum(self) -> "TrainConfig | None":
@@ -219,62 +166,60 @@ class TrainConfig:
         return max(1, math.ceil(self.eval_every / self.steps_per_chunk))
 
     def _validate(self) -> None:
+        if self.algo not in ALGOS:
+            raise UsageError(f"unknown algorithm {self.algo!r}: choose one of {ALGOS}")
+        if self.net not in NETS:
+            raise UsageError(f"unknown network {self.net!r}: choose one of {NETS}")
+        if not isinstance(self.env, EnvConfig):
+            raise UsageError(f"env must be an EnvConfig, got {type(self.env).__name__}")
         positive = ("total_steps", "num_envs", "chunk_steps", "batch_size", "buffer_size",
                     "policy_delay", "lstm_size", "mlp_hidden", "eval_every", "eval_episodes",
-                    "seq_len", "n_step", "her_horizon")
+                    "seq_len", "n_step")
         for name in positive:
             value = getattr(self, name)
-            if not isinstance(value, int) or value <= 0:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+            if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
+                raise UsageError(f"{name} must be a positive integer, got {value!r}")
         for name in ("updates_per_step", "learning_starts", "burn_in", "curriculum_steps"):
             value = getattr(self, name)
-            if not isinstance(value, int) or value < 0:
-                raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                raise UsageError(f"{name} must be a non-negative integer, got {value!r}")
         for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "curriculum_xy_range"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+                raise UsageError(f"{name} must be positive, got {getattr(self, name)!r}")
         if not 0 <= self.gamma < 1:
-            raise ValueError(f"gamma must be in [0, 1), got {self.gamma!r}")
+            raise UsageError(f"gamma must be in [0, 1), got {self.gamma!r}")
         if not 0 < self.tau <= 1:
-            raise ValueError(f"tau must be in (0, 1], got {self.tau!r}")
+            raise UsageError(f"tau must be in (0, 1], got {self.tau!r}")
         for name in ("policy_noise", "noise_clip", "expl_noise"):
             if not getattr(self, name) >= 0:
-                raise ValueError(f"{name} must be non-negative, got {getattr(self, name)!r}")
+                raise UsageError(f"{name} must be non-negative, got {getattr(self, name)!r}")
         if self.expl_noise_max is not None and not self.expl_noise_max >= self.expl_noise:
-            raise ValueError(f"expl_noise_max ({self.expl_noise_max!r}) must be at least "
+            raise UsageError(f"expl_noise_max ({self.expl_noise_max!r}) must be at least "
                              f"expl_noise ({self.expl_noise!r})")
         if self.preact_bound is not None and not self.preact_bound > 0:
-            raise ValueError(f"preact_bound must be positive, got {self.preact_bound!r}")
-        if not 0 <= self.expl_noise_corr < 1:
-            raise ValueError(f"expl_noise_corr must be in [0, 1), got {self.expl_noise_corr!r}")
+            raise UsageError(f"preact_bound must be positive, got {self.preact_bound!r}")
         if self.matmul_dtype not in MATMUL_DTYPES:
-            raise ValueError(f"unknown matmul dtype {self.matmul_dtype!r}: choose one of "
+            raise UsageError(f"unknown matmul dtype {self.matmul_dtype!r}: choose one of "
                              f"{MATMUL_DTYPES}")
+        if self.net == "mlp" and (self.seq_len, self.burn_in) != (1, 0):
+            raise UsageError("--seq-len and --burn-in apply to the lstm actor; an mlp "
+                             "replays single transitions (seq_len 1, burn_in 0)")
         if self.batch_size % self.seq_len:
-            raise ValueError(f"batch_size ({self.batch_size}) must be a multiple of seq_len "
+            raise UsageError(f"batch_size ({self.batch_size}) must be a multiple of seq_len "
                              f"({self.seq_len})")
         if self.memoryless and self.burn_in:
-            raise ValueError("burn_in needs seq_len > 1 (seq_len 1 is the memoryless LSTM)")
-        if not 0 <= self.her_ratio <= 1:
-            raise ValueError(f"her_ratio must be in [0, 1], got {self.her_ratio!r}")
-        if self.relabels:
-            env = self.env
-            if env.task != "nav" or env.nav_targets != 1:
-                raise ValueError("hindsight relabelling (her_ratio > 0) needs the nav task "
-                                 "with one target per episode")
-            if env.arrival_reward in (0.0, env.collision_reward):
-                raise ValueError("hindsight relabelling needs an arrival reward that is "
-                                 "neither 0 nor the collision reward")
-        if self.buffer_size // self.num_envs < self.buffer_length + 1:
-            raise ValueError(f"buffer_size ({self.buffer_size}) holds fewer than "
-                             f"{self.buffer_length + 1} steps per env at {self.num_envs} envs")
+            raise UsageError("burn_in needs seq_len > 1 (seq_len 1 is the memoryless LSTM)")
+        if self.buffer_size // self.num_envs < self.sample_length + 1:
+            raise UsageError(f"buffer_size ({self.buffer_size}) holds fewer than "
+                             f"{self.sample_length + 1} steps per env at {self.num_envs} envs")
 
     def to_json(self) -> dict:
         return to_dict(self)
 
     @staticmethod
     def from_json(data: dict) -> "TrainConfig":
-        """The config of a run's JSON (also the flat layout of runs before the tree)."""
+        """The config of a run's JSON (also of runs of earlier uavjax versions: the flat
+        layout before the tree, fields since removed at the value that changes nothing)."""
         data = dict(data)
         if "env" not in data:  # runs written before EnvConfig was nested here
             env = dict(data.pop("env_overrides", {}))
@@ -282,19 +227,72 @@ class TrainConfig:
                 if name in data:
                     env[name] = data.pop(name)
             data["env"] = env
-        return from_dict(TrainConfig, data).resolve()
+        for name, neutral in REMOVED_FIELDS.items():
+            if name in data:
+                value = data.pop(name)
+                if neutral is not None and value != neutral:
+                    raise UsageError(f"the run was trained with {name}={value!r}, an option "
+                                     "this uavjax no longer has")
+        for name in ("net", "seq_len", "burn_in", "tau", "critic_lr"):  # resolved since
+            if data.get(name, 0) is None:
+                raise UsageError(f"config field {name} is null (an unresolved config)")
+        return from_dict(TrainConfig, data)
 
 
-def approach_config(name: str, **fields) -> TrainConfig:
-    """The preset of a paper approach (`APPROACHES`), with `fields` on top."""
-    if name not in APPROACHES:
-        raise ValueError(f"unknown approach {name!r}: choose one of {', '.join(APPROACHES)}")
-    return TrainConfig(**(APPROACHES[name] | fields))
+def preset(approach: str | None = None, algo: str | None = None,
+           net: str | None = None) -> tuple[str | None, dict]:
+    """(paper name or None, the preset's fields): of `approach`, or else of the approach of
+    (`algo`, `net`) (net default: DEFAULT_NET), on top of the net's NET_PRESETS. A pair
+    without a paper approach (td3 with an mlp, say) gets only its algo, net and
+    NET_PRESETS."""
+    if approach is not None:
+        if approach not in APPROACHES:
+            raise UsageError(f"unknown approach {approach!r}: choose one of "
+                             f"{', '.join(APPROACHES)}")
+        fields = APPROACHES[approach]
+    else:
+        algo = algo or TrainConfig.algo
+        if algo not in ALGOS:
+            raise UsageError(f"unknown algorithm {algo!r}: choose one of {ALGOS}")
+        net = net or DEFAULT_NET[algo]
+        approach = next((name for name, p in APPROACHES.items()
+                         if (p["algo"], p["net"]) == (algo, net)), None)
+        fields = APPROACHES[approach] if approach else {"algo": algo, "net": net}
+    if fields["net"] not in NETS:
+        raise UsageError(f"unknown network {fields['net']!r}: choose one of {NETS}")
+    return approach, NET_PRESETS[fields["net"]] | fields
+
+
+def approach_config(approach: str | None = None, /, **fields) -> TrainConfig:
+    """The config of a paper approach (`APPROACHES`), or of the approach that `fields`'
+    algo and net name: its preset, with `fields` on top (`env` an EnvConfig or a dict of
+    its fields; seq_len 1 without a burn_in: no burn-in). Where `approach` is given, `algo`
+    and `net` must agree with it."""
+    _, values = preset(approach, fields.get("algo"), fields.get("net"))
+    if fields.get("seq_len") == 1 and "burn_in" not in fields:  # the memoryless LSTM
+        values["burn_in"] = 0
+    for name in ("algo", "net"):
+        if approach is not None and name in fields and fields[name] != values[name]:
+            raise UsageError(f"{approach} is {values['algo']} with an {values['net']} actor, "
+                             f"not {name} {fields[name]!r}")
+    return from_dict(TrainConfig, values | fields)
+
+
+def preset_values() -> dict[str, dict[str, Any]]:
+    """{field: {approach: value}} of the fields that a preset sets to other than the
+    field's default (for --help and docs/options.md)."""
+    defaults = TrainConfig()
+    out: dict[str, dict[str, Any]] = {}
+    for approach in APPROACHES:
+        for name, value in preset(approach)[1].items():
+            if name not in ("algo", "net") and value != getattr(defaults, name):
+                out.setdefault(name, {})[approach] = value
+    return out
 
 
 def approach_of(config: TrainConfig) -> str:
-    """The paper name of a resolved config's (algo, net), else "algo-net"."""
-    for name, preset in APPROACHES.items():
-        if preset == {"algo": config.algo, "net": config.net}:
+    """The paper name of a config's (algo, net), else "algo-net"."""
+    for name, p in APPROACHES.items():
+        if (p["algo"], p["net"]) == (config.algo, config.net):
             return name
     return f"{config.algo}-{config.net}"

@@ -99,9 +99,9 @@ class Agent:
 
     # Acting -------------------------------------------------------------------------------
     def act(self, actor_params: Params, obs: jnp.ndarray, carry: Carry, key: jax.Array,
-            explore: bool, noise: jnp.ndarray | None = None) -> tuple[jnp.ndarray, Carry]:
-        """Action in [-1, 1]^3 and the next carry; `explore` adds the algorithm's noise:
-        td3/ddpg add `noise` where given (`next_noise`), else a fresh Gaussian draw."""
+            explore: bool) -> tuple[jnp.ndarray, Carry]:
+        """Action in [-1, 1]^3 and the next carry; `explore` adds the algorithm's noise
+        (SAC samples its Gaussian, TD3 and DDPG add Gaussian noise of `noise_std`)."""
         if self.config.memoryless:
             carry = self.initial_carry(obs.shape[:-1])
         out, carry = self.actor.apply(actor_params, obs, carry)
@@ -111,23 +111,9 @@ class Agent:
         else:
             action = jnp.tanh(out)
             if explore:
-                if noise is None:
-                    noise = self.noise_std(action.shape[:-1]) * jax.random.normal(
-                        key, action.shape)
+                noise = self.noise_std(action.shape[:-1]) * jax.random.normal(key, action.shape)
                 action = jnp.clip(action + noise, -1.0, 1.0)
         return action, carry
-
-    def initial_noise(self, key: jax.Array, envs: tuple[int, ...]) -> jnp.ndarray:
-        """td3/ddpg with `expl_noise_corr`: a draw from the noise process's stationary law."""
-        return self.noise_std(envs) * jax.random.normal(key, envs + (self.action_size,))
-
-    def next_noise(self, noise: jnp.ndarray, key: jax.Array) -> jnp.ndarray:
-        """The exploration noise of the next control step: rho * noise + sqrt(1 - rho^2) *
-        a fresh draw (rho = `expl_noise_corr`), an AR(1) process that keeps each env's std
-        at `noise_std` and its correlation from one step to the next at rho."""
-        rho = self.config.expl_noise_corr
-        return rho * noise + math.sqrt(1.0 - rho ** 2) * self.initial_noise(
-            key, noise.shape[:-1])
 
     def noise_std(self, envs: tuple[int, ...]) -> jnp.ndarray:
         """td3/ddpg: the exploration noise std of each of `envs` (shape envs + (1,)): all at
@@ -299,7 +285,7 @@ def nstep_targets(seq: Transition, burn_in: int, seq_len: int, n: int, gamma: fl
 
 
 def make_agent(config: TrainConfig, env_config: EnvConfig | None = None) -> Agent:
-    """The agent of a resolved `TrainConfig` for an env of `env_config` (default: the
+    """The agent of a `TrainConfig` for an env of `env_config` (default: the
     config's own `env`)."""
     cfg = config
     env_config = env_config or cfg.env
@@ -309,6 +295,6 @@ def make_agent(config: TrainConfig, env_config: EnvConfig | None = None) -> Agen
                   lstm_size=cfg.lstm_size, hidden=(width,) * 3, matmul_dtype=cfg.matmul_dtype)
     critic = Critic(heads=1 if cfg.algo == "ddpg" else 2, scale=scale,
                     hidden=(width,) * (2 if cfg.net == "lstm" else 3),
-                    layer_norm=cfg.critic_layer_norm, matmul_dtype=cfg.matmul_dtype)
+                    matmul_dtype=cfg.matmul_dtype)
     return Agent(config=cfg, actor=actor, critic=critic,
                  obs_size=observation.size(env_config))

@@ -4,8 +4,7 @@
   Dense(6) (SAC: the parameters of brax's `NormalTanhDistribution`).
 - MLP actor: 3 x 512 ReLU -> the same heads.
 - Critic: MLP of (observation, action) -> one Q value per head; twin heads for TD3/SAC,
-  one for DDPG. 2 x 512 beside the LSTM actors (authors' code), 3 x 512 beside the MLP ones;
-  optionally a LayerNorm after each hidden layer (`critic_layer_norm`).
+  one for DDPG. 2 x 512 beside the LSTM actors (authors' code), 3 x 512 beside the MLP ones.
 - `matmul_dtype="bfloat16"`: the hidden layers' matmuls (the 512-wide ones, nearly all of
   an update's FLOPs) take bfloat16 operands and accumulate and return float32, forward and
   backward (`mixed_matmul`); parameters, biases, activations, the LSTM and the output heads
@@ -25,6 +24,7 @@ import jax
 import jax.numpy as jnp
 
 from uavjax.agents.config import MATMUL_DTYPES
+from uavjax.errors import UsageError
 
 Carry = tuple  # (c, h) of an LSTM, or () for an MLP
 
@@ -108,17 +108,15 @@ def dense(width: int, matmul_dtype: str = "float32") -> nn.Dense:
     """A Dense layer whose matmul runs in `matmul_dtype` (its parameters are float32 and
     named as a plain `nn.Dense`'s: checkpoints do not depend on it)."""
     if matmul_dtype not in MATMUL_DTYPES:
-        raise ValueError(f"unknown matmul dtype {matmul_dtype!r}: choose one of "
+        raise UsageError(f"unknown matmul dtype {matmul_dtype!r}: choose one of "
                          f"{MATMUL_DTYPES}")
     return nn.Dense(width, dot_general=_mixed_dot_general if matmul_dtype == "bfloat16"
                     else None)
 
 
-def _mlp(x: jnp.ndarray, hidden: Sequence[int], layer_norm: bool = False,
-         matmul_dtype: str = "float32") -> jnp.ndarray:
+def _mlp(x: jnp.ndarray, hidden: Sequence[int], matmul_dtype: str = "float32") -> jnp.ndarray:
     for width in hidden:
-        x = dense(width, matmul_dtype)(x)
-        x = nn.relu(nn.LayerNorm()(x) if layer_norm else x)
+        x = nn.relu(dense(width, matmul_dtype)(x))
     return x
 
 
@@ -156,7 +154,6 @@ class Critic(nn.Module):
     heads: int
     scale: tuple[float, ...]
     hidden: Sequence[int] = (512, 512)
-    layer_norm: bool = False  # after each hidden Dense, before its ReLU
     matmul_dtype: str = "float32"  # of the hidden layers
 
     @nn.compact
@@ -165,7 +162,7 @@ class Critic(nn.Module):
         """Q values (..., heads); of the first `first` heads only where given (TD3's actor
         loss needs Q1 alone: the other head is then not computed at all)."""
         x = jnp.concatenate([obs * jnp.asarray(self.scale, obs.dtype), action], axis=-1)
-        qs = [nn.Dense(1)(_mlp(x, self.hidden, self.layer_norm, self.matmul_dtype))[..., 0]
+        qs = [nn.Dense(1)(_mlp(x, self.hidden, self.matmul_dtype))[..., 0]
               for _ in range(self.heads if first is None else first)]
         return jnp.stack(qs, axis=-1)
 

@@ -33,9 +33,6 @@ class Transition:
     """1 when `obs` is the first observation of an episode."""
     carry: Carry
     """The acting actor's carry before it saw `obs`."""
-    pose: jnp.ndarray | None = None
-    """Hindsight relabelling only (uavjax.agents.her): the vehicle's (x, y, z, yaw) at `obs`
-    and at `next_obs`, (8,); None otherwise (the buffer is then what it was without it)."""
 
 
 def make_buffer(num_envs: int, capacity: int, batch_size: int, sample_length: int):

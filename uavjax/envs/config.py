@@ -6,6 +6,7 @@ import dataclasses
 import math
 
 from uavjax.configtree import option
+from uavjax.errors import UsageError
 
 SCENARIOS = (1, 2, "random")
 TASKS = ("nav", "waypoint")
@@ -105,11 +106,10 @@ class EnvConfig:
     wind_theta: float = option(0.15, "OU mean reversion in 1/s")
     wind_sigma: float = option(0.1, "OU diffusion in m/s/sqrt(s) (the paper gives none; the "
                                "stationary std is sigma/sqrt(2 theta))")
-    wind_max: float = option(0.175, "wind velocity clip per axis in m/s (70 % of the top "
-                             "speed)")
-    wind_drag: float = option(8.5, "linear drag in N s/m, force = wind_drag (air velocity - "
-                              "vehicle velocity); a hovering vehicle drifts at 0.085 m/s in "
-                              "a steady 0.175 m/s wind")
+    wind_max: float = option(0.175, "wind velocity clip per axis in m/s (the paper's: 0.7 "
+                             "times the top speed)")
+    wind_drag: float = option(8.5, "linear drag in N s/m: force = wind_drag (air velocity - "
+                              "vehicle velocity)")
 
     # Low-level controller (stands in for RotorS' Lee controller).
     vel_gain: float = option(4.7, "velocity P gain in 1/s")
@@ -120,7 +120,7 @@ class EnvConfig:
 
     def __post_init__(self):
         def fail(msg: str):
-            raise ValueError(msg)
+            raise UsageError(msg)
 
         if self.scenario not in SCENARIOS:
             fail(f"unknown scenario {self.scenario!r}: choose one of {SCENARIOS}")
@@ -200,6 +200,6 @@ def make_config(scenario: int | str = 2, task: str = "nav", wind: bool = True,
     known = {f.name for f in dataclasses.fields(EnvConfig)}
     unknown = sorted(set(overrides) - known)
     if unknown:
-        raise ValueError(f"unknown environment option(s) {', '.join(unknown)}; known: "
+        raise UsageError(f"unknown environment option(s) {', '.join(unknown)}; known: "
                          f"{', '.join(sorted(known))}")
     return EnvConfig(scenario=scenario, task=task, wind=wind, **overrides)

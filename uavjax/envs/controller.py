@@ -16,6 +16,7 @@ import numpy as np
 from flax import struct
 
 from uavjax.envs.config import EnvConfig
+from uavjax.errors import UsageError
 
 
 @struct.dataclass
@@ -38,22 +39,22 @@ def make_controller_params(
 ) -> ControllerParams:
     """Controller constants from the model (mass, inertia, rotor layout) and the config."""
     if not np.allclose(mj_model.body_iquat[body_id], [1, 0, 0, 0]):
-        raise ValueError("the quadrotor body's inertia frame must be aligned with the body")
+        raise UsageError("the quadrotor body's inertia frame must be aligned with the body")
     nu = mj_model.nu
     if nu != 4:
-        raise ValueError(f"the quadrotor needs 4 rotor actuators, the model has {nu}")
+        raise UsageError(f"the quadrotor needs 4 rotor actuators, the model has {nu}")
     # Body-frame wrench [Fz, tau_x, tau_y, tau_z] per unit of each rotor's control.
     alloc = np.zeros((4, 4))
     for i in range(nu):
         if mj_model.actuator_trntype[i] != mujoco.mjtTrn.mjTRN_SITE:
-            raise ValueError(f"actuator {i} must act on a rotor site")
+            raise UsageError(f"actuator {i} must act on a rotor site")
         site = mj_model.actuator_trnid[i, 0]
         if mj_model.site_bodyid[site] != body_id:
-            raise ValueError(f"actuator {i}'s site is not on the quadrotor body")
+            raise UsageError(f"actuator {i}'s site is not on the quadrotor body")
         gear = mj_model.actuator_gear[i]
         quat = mj_model.site_quat[site]
         if not np.allclose(quat, [1, 0, 0, 0]) or not np.allclose(gear[[0, 1, 3, 4]], 0):
-            raise ValueError(f"actuator {i} must push along the body z axis")
+            raise UsageError(f"actuator {i} must push along the body z axis")
         px, py = mj_model.site_pos[site][:2] - mj_model.body_ipos[body_id][:2]
         alloc[:, i] = [gear[2], py * gear[2], -px * gear[2], gear[5]]
     ctrl_hi = mj_model.actuator_ctrlrange[:, 1]

@@ -133,8 +133,8 @@ class UAVNavEnv(brax_base.Env):
         return data.qpos[self._qadr + 3:self._qadr + 7]
 
     def pose(self, data: mjx.Data) -> jnp.ndarray:
-        """Position and heading (x, y, z, yaw): all the target entries of an observation
-        depend on besides the target (hindsight relabelling, uavjax.agents.her)."""
+        """Position and heading (x, y, z, yaw): what the target entries of an observation
+        depend on besides the target."""
         return jnp.concatenate([self.position(data),
                                 controller.yaw_of(self.quaternion(data))[None]])
 

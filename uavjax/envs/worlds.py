@@ -22,6 +22,7 @@ import numpy as np
 from flax import struct
 
 from uavjax.envs.config import RISER_CENTRES, RISER_RADIUS
+from uavjax.errors import UsageError
 
 PILLARS, BOXES = 8, 4
 HELD_OUT = 2 ** 30
@@ -50,7 +51,7 @@ def slot_ids(model: mujoco.MjModel) -> np.ndarray:
     names = [f"pillar_{k}" for k in range(PILLARS)] + [f"box_{k}" for k in range(BOXES)]
     ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names]
     if min(ids) < 0:
-        raise ValueError(f"a random-world MJCF needs geoms {names[0]}..{names[-1]}")
+        raise UsageError(f"a random-world MJCF needs geoms {names[0]}..{names[-1]}")
     return np.asarray(ids)
 
 

@@ -15,23 +15,15 @@ from brax.envs.base import Env, State, Wrapper
 from brax.envs.wrappers.training import EpisodeWrapper, VmapWrapper
 
 # info entries owned by the wrappers; every other entry belongs to the env and is reset.
-_WRAPPER_KEYS = ("steps", "truncation", "episode_metrics", "episode_done", "final_obs",
-                 "final_pose")
+_WRAPPER_KEYS = ("steps", "truncation", "episode_metrics", "episode_done", "final_obs")
 
 
 class AutoResetWrapper(Wrapper):
     """Replaces finished envs by a fresh `reset`; `info['final_obs']` keeps the last
-    observation of the finished episode (for bootstrapping truncated transitions), and,
-    given `pose` (one env's `pose(pipeline_state)`), `info['final_pose']` its last pose."""
-
-    def __init__(self, env: Env, pose: Callable | None = None):
-        super().__init__(env)
-        self._pose = None if pose is None else jax.vmap(pose)
+    observation of the finished episode (for bootstrapping truncated transitions)."""
 
     def _keep_final(self, state: State) -> State:
         state.info["final_obs"] = state.obs
-        if self._pose is not None:
-            state.info["final_pose"] = self._pose(state.pipeline_state)
         return state
 
     def reset(self, rng: jax.Array) -> State:
@@ -71,14 +63,12 @@ def wrap_for_training(
     episode_length: int | None = None,
     action_repeat: int = 1,
     randomization_fn: Callable | None = None,
-    keep_pose: bool = False,
 ) -> Wrapper:
     """Batched env with a time limit (truncation, not termination) and full auto-reset.
 
     `reset` takes a batch of keys (num_envs, 2). The signature matches brax's
     `envs.training.wrap`, so it can be passed as `wrap_env_fn` to brax's training agents.
-    `episode_length` defaults to the task's time limit. `keep_pose`: also keep each
-    finished episode's last `env.pose` in `info['final_pose']` (hindsight relabelling).
+    `episode_length` defaults to the task's time limit.
     """
     if randomization_fn is not None:
         raise ValueError("domain randomisation is not supported by uavjax environments")
@@ -88,7 +78,7 @@ def wrap_for_training(
         raise ValueError(f"episode_length must be positive, got {episode_length}")
     env = VmapWrapper(env)
     env = EpisodeWrapper(env, episode_length, action_repeat)
-    return AutoResetWrapper(env, pose=env.unwrapped.pose if keep_pose else None)
+    return AutoResetWrapper(env)
 
 
 def random_rollout(env: Env, num_envs: int, steps: int,

@@ -1,4 +1,4 @@
-"""Reliability checks, measured (README "Reliability"): `python -m uavjax.reliability ...`
+"""Reliability drills (BENCHMARKS.md, "Reliability"): `python benchmarks/reliability.py ...`
 
     kill  [--kills 10]   a short train.py run killed with SIGKILL at random moments (every
                          other kill while a checkpoint is being written) and resumed each
@@ -227,7 +227,7 @@ def _rss_mb() -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = cli.Parser(prog="python -m uavjax.reliability",
+    parser = cli.Parser(prog="benchmarks/reliability.py",
                         description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="what", required=True)
     k = sub.add_parser("kill", help="SIGKILL at random moments, resume, compare")

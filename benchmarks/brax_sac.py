@@ -1,6 +1,6 @@
 """brax's own SAC (MLP) on the uavjax environment: a learnability check, not a paper approach.
 
-    python examples/brax_sac.py --scenario 1 --no-wind --total-steps 300000 --seed 0
+    python benchmarks/brax_sac.py --scenario 1 --no-wind --total-steps 300000 --seed 0
 
 Prints the periodic deterministic evaluation (64 episodes) with the wall-clock time and,
 with --run-dir, writes it to RUN_DIR/progress.csv in train.py's column names, so that
@@ -18,7 +18,7 @@ from uavjax import cli
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = cli.Parser(prog="examples/brax_sac.py", description=__doc__.splitlines()[0])
+    parser = cli.Parser(prog="benchmarks/brax_sac.py", description=__doc__.splitlines()[0])
     from uavjax.envs.config import EnvConfig
 
     env_options = cli.add_config_arguments(parser, EnvConfig, only=("scenario", "task", "wind"),
@@ -37,8 +37,8 @@ def main(argv: list[str] | None = None) -> int:
 
     import uavjax.envs as envs
 
-    env = cli.make_env(parser.prog, cli.given_options(args, env_options)
-                       | {"episode_length": args.episode_length})
+    env = cli.run(parser.prog, envs.make, **(cli.given_options(args, env_options)
+                                             | {"episode_length": args.episode_length}))
     start = time.time()
 
     rows = []

@@ -1,4 +1,4 @@
-"""Benchmarks: `python -m uavjax.bench env|learner|seeds|devices|matmul|compare|policy [...]`.
+"""Benchmarks: `python benchmarks/bench.py env|learner|seeds|devices|matmul|compare|policy`.
 
 `env` times the batched environment (vmap + time limit + auto-reset, lidar and wind on,
 random actions) and splits one control step into its parts: the `mjx.step` physics alone,
@@ -150,11 +150,10 @@ def bench_learner(algo: str, net: str, num_envs: int, updates_per_step: int,
     import dataclasses
 
     from uavjax import training
-    from uavjax.agents.config import TrainConfig
+    from uavjax.agents.config import approach_config
 
-    base = TrainConfig(algo=algo, net=net, num_envs=num_envs, learning_starts=0,
-                       updates_per_step=updates_per_step,
-                       matmul_dtype=matmul_dtype).resolve()
+    base = approach_config(algo=algo, net=net, num_envs=num_envs, learning_starts=0,
+                           updates_per_step=updates_per_step, matmul_dtype=matmul_dtype)
     seconds = {u: _chunk_seconds(training.make_trainer(
         dataclasses.replace(base, updates_per_step=u)), [base.seed], chunks)
         for u in (updates_per_step, 0)}
@@ -223,11 +222,11 @@ def update_flops(algo: str, net: str) -> float:
     actor + target step every `policy_delay` of them (TD3; every one for SAC and DDPG)."""
     import jax
 
-    from uavjax.agents.config import TrainConfig
+    from uavjax.agents.config import approach_config
     from uavjax.agents.learner import make_agent
     from uavjax.agents.replay import Transition
 
-    cfg = TrainConfig(algo=algo, net=net).resolve()
+    cfg = approach_config(algo=algo, net=net)
     agent = make_agent(cfg)
     params, opt = jax.jit(agent.init)(jax.random.PRNGKey(0))
     b, t = cfg.batch_size // cfg.seq_len, cfg.sample_length
@@ -254,7 +253,7 @@ def bench_seeds(approach: str, seeds: list[int], chunks: int,
     from uavjax import training
     from uavjax.agents.config import approach_config
 
-    cfg = approach_config(approach, learning_starts=0, matmul_dtype=matmul_dtype).resolve()
+    cfg = approach_config(approach, learning_starts=0, matmul_dtype=matmul_dtype)
     trainer = training.make_trainer(cfg)
     rows = []
     for n in seeds:
@@ -268,7 +267,7 @@ def bench_seeds(approach: str, seeds: list[int], chunks: int,
 
 
 def bench_compare(configs: dict, seeds: int, chunks: int, env=None) -> dict:
-    """The training chunks of two resolved TrainConfigs (`configs`: {name: config}), `seeds`
+    """The training chunks of two TrainConfigs (`configs`: {name: config}), `seeds`
     seeds each, both compiled first and then run one chunk each in turn, the order reversed
     every round: each one's transitions/s (of its median chunk), the second's rate over the
     first's, and in how many rounds the second ran more transitions per second."""
@@ -299,10 +298,12 @@ def bench_compare(configs: dict, seeds: int, chunks: int, env=None) -> dict:
 
 
 def compare_config(prog: str, options: str):
-    """The resolved TrainConfig of train.py options in one string ("--algo sac --tau 0.05"),
-    learning from the first transition; one-line exit 2 on a bad option or value."""
+    """The TrainConfig that train.py makes of these options in one string ("--algo sac
+    --tau 0.05"), learning from the first transition; one-line exit 2 on a bad option or
+    value."""
     import shlex
 
+    from uavjax import launch
     from uavjax.agents.config import TrainConfig
 
     parser = cli.Parser(prog=f"{prog} compare")
@@ -312,10 +313,7 @@ def compare_config(prog: str, options: str):
     except ValueError as e:  # an unclosed quote
         cli.fail(prog, f"cannot read the options {options!r}: {e}")
     given = cli.given_options(parser.parse_args(words), names)
-    try:
-        return cli.build_config(TrainConfig, {"learning_starts": 0} | given).resolve()
-    except ValueError as e:
-        cli.fail(prog, str(e))
+    return cli.run(prog, launch.new_config, {"learning_starts": 0} | given)
 
 
 def bench_devices(approach: str, seeds: int, num_envs: int, chunks: int) -> list[dict]:
@@ -325,7 +323,7 @@ def bench_devices(approach: str, seeds: int, num_envs: int, chunks: int) -> list
     from uavjax import training
     from uavjax.agents.config import approach_config
 
-    cfg = approach_config(approach, learning_starts=0, num_envs=num_envs).resolve()
+    cfg = approach_config(approach, learning_starts=0, num_envs=num_envs)
     rows = []
     for devices in sorted({1, len(jax.devices())}):
         trainer = training.make_trainer(cfg, devices=devices)
@@ -348,7 +346,7 @@ def bench_policy(approach: str, batches: list[int], repeats: int) -> list[dict]:
     from uavjax.export import to_onnx
     from uavjax.policy import make_policy
 
-    cfg = approach_config(approach).resolve()
+    cfg = approach_config(approach)
     params, _ = make_agent(cfg).init(jax.random.PRNGKey(0))
     policy = make_policy(cfg, params.actor)
     session = onnxruntime.InferenceSession(to_onnx(policy).SerializeToString())
@@ -371,7 +369,7 @@ def bench_policy(approach: str, batches: list[int], repeats: int) -> list[dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = cli.Parser(prog="python -m uavjax.bench", description=__doc__.splitlines()[0])
+    parser = cli.Parser(prog="benchmarks/bench.py", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="what", required=True)
     env_p = sub.add_parser("env", help="environment throughput")
     env_p.add_argument("--num-envs", type=cli.positive_int, nargs="+",
