@@ -155,7 +155,8 @@ def test_bench_compare_reads_train_options_and_alternates_two_trainers():
 
 def test_every_config_field_is_an_option_with_its_help_and_default(capsys):
     parser, names = train_py._parser()
-    env_fields = [f"env.{n}" for n in EnvConfig.__dataclass_fields__]
+    env_fields = [f"env.{n}" for n in EnvConfig.__dataclass_fields__
+                  if n != "held_out_worlds"]  # eval.py's to set, not train.py's
     train_fields = [n for n in TrainConfig.__dataclass_fields__ if n != "env"]
     assert sorted(names) == sorted(train_fields + env_fields)
     text = " ".join(parser.format_help().split())
@@ -180,8 +181,8 @@ def test_help_strings_say_what_an_option_does_not_what_it_measured():
     for cls in (TrainConfig, EnvConfig):
         for f in dataclasses.fields(cls):
             text = f.metadata["help"]
-            assert not re.search(r"measured|RESULTS|BENCHMARKS|\d+ %|median|\d+ seeds|sessions?\b", text), (
-                f.name, text)
+            measured = r"measured|RESULTS|BENCHMARKS|\d+ %|median|\d+ seeds|sessions?\b"
+            assert not re.search(measured, text), (f.name, text)
 
 
 def test_docs_options_md_is_generated_from_the_config_tree():

@@ -13,10 +13,8 @@ import numpy as np
 import pytest
 
 import eval as eval_py
-from test_cli import one_line_exit_2
 from stub_env import CONFIG as STUB
 from stub_env import StubEnv
-import uavjax.envs as envs
 from uavjax import checkpoint, eval_modes, plot, protocol, report
 from uavjax.policy import load_policy
 from uavjax.agents.config import TrainConfig, approach_config

@@ -91,7 +91,7 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type,
     hints = field_types(cls)
     added = []
     for f in dataclasses.fields(cls):
-        if only is not None and f.name not in only:
+        if (only is not None and f.name not in only) or not f.metadata.get("cli", True):
             continue
         hint, _ = base_type(hints[f.name])
         if dataclasses.is_dataclass(hint):

@@ -19,9 +19,10 @@ from uavjax.errors import UsageError
 
 
 def option(default: Any, help: str, choices: tuple | None = None,  # noqa: A002
-           **kw) -> Any:
-    """A dataclass field with its help text (and, for the command line, its choices)."""
-    meta = {"help": help} | ({"choices": choices} if choices is not None else {})
+           cli: bool = True, **kw) -> Any:
+    """A dataclass field with its help text (and, for the command line, its choices; with
+    `cli=False` a field that the scripts set themselves and train.py does not offer)."""
+    meta = {"help": help, "cli": cli} | ({"choices": choices} if choices is not None else {})
     if isinstance(default, (list, dict, set)) or dataclasses.is_dataclass(default):
         return dataclasses.field(default_factory=lambda: default, metadata=meta, **kw)
     return dataclasses.field(default=default, metadata=meta, **kw)

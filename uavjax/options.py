@@ -8,7 +8,6 @@ the presets' own values and what it does.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 from pathlib import Path
 
@@ -36,6 +35,8 @@ def _table(cls: type, presets: dict) -> list[str]:
         option = flag(f.name)
         if base_type(hints[f.name])[0] is bool:
             option += f" / {flag('no_' + f.name)}"
+        if not f.metadata.get("cli", True):
+            option = f"({f.name}: not an option)"
         own = "; ".join(f"{name}: {_shown(v)}" for name, v in presets.get(f.name, {}).items())
         help_text = f.metadata["help"].replace("|", "\\|")
         lines.append(f"| `{option}` | {_shown(f.default)} | {own} | {help_text} |")

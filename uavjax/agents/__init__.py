@@ -1,7 +1,7 @@
 """The learners: TD3, SAC and DDPG with LSTM or MLP actors (docs/design.md, "Learners")."""
 
-from uavjax.agents.config import ALGOS, APPROACHES, NETS, TrainConfig, approach_config, approach_of
+from uavjax.agents.config import APPROACHES, TrainConfig, approach_config
 from uavjax.agents.learner import Agent, AgentOptState, AgentParams, make_agent
 
-__all__ = ["ALGOS", "APPROACHES", "NETS", "Agent", "AgentOptState", "AgentParams",
-           "TrainConfig", "approach_config", "approach_of", "make_agent"]
+__all__ = ["APPROACHES", "Agent", "AgentOptState", "AgentParams", "TrainConfig",
+           "approach_config", "make_agent"]

@@ -98,7 +98,8 @@ class EnvConfig:
     obstacle_clearance: float = option(0.8, "random worlds: free x-y distance between an "
                                        "obstacle's surface and the start or any target (m)")
     held_out_worlds: bool = option(False, "random worlds: draw layouts from the held-out id "
-                                   "range, which training never draws (eval.py sets it)")
+                                   "range, which training never draws (eval.py sets it)",
+                                   cli=False)
     riser_worlds: float = option(0.0, "random worlds: the fraction of training layouts that "
                                  "are scenario 2's four risers (none in held-out worlds)")
 
