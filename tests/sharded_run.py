@@ -4,6 +4,7 @@ evaluation on one device and split over two, and how far apart they end. Prints 
 
 import dataclasses
 import json
+import os
 import sys
 
 import jax
@@ -82,6 +83,9 @@ def train_and_resume(env, cfg, root) -> dict:
 def main(parts: list[str]) -> None:
     """`parts`: "stub", "real" and "port ROOT" (one process for all: one JAX start, one
     import)."""
+    if os.environ.get("UAVJAX_JAX_CACHE"):  # the tests' cache: one device's programs hit it
+        jax.config.update("jax_compilation_cache_dir", os.environ["UAVJAX_JAX_CACHE"])
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
     assert len(jax.devices()) == 2, jax.devices()
     out = {}
     if "real" in parts:
@@ -92,11 +96,10 @@ def main(parts: list[str]) -> None:
         env = envs.UAVNavEnv(cfg.env)
         # no evaluation compared here: the stub's covers the evaluation split
         out["real"] = {"envs": compare([0], env, cfg, chunks=2, evaluate=False)}
-    if "stub" in parts:
-        cfg = dataclasses.replace(TINY, learning_starts=0)
-        env = StubEnv(cfg.env)
-        out["stub"] = {"envs": compare([0], env, cfg, chunks=3),  # one seed: its 8 envs split
-                       "seeds": compare([0, 1], env, cfg, chunks=3)}  # two: one per device
+    if "stub" in parts:  # TINY, as the parent's and "port"'s runs: one compile each
+        env = StubEnv(TINY.env)
+        out["stub"] = {"envs": compare([0], env, TINY, chunks=3),  # one seed: its 8 envs split
+                       "seeds": compare([0, 1], env, TINY, chunks=3)}  # two: one per device
     if "port" in parts:
         env = StubEnv(TINY.env)
         out["port"] = train_and_resume(env, TINY, parts[parts.index("port") + 1])

@@ -341,12 +341,14 @@ def test_train_warns_of_bfloat16_on_a_cpu_without_it(dtype, native, warns, tmp_p
 def test_init_from_takes_the_sources_algorithm_and_widths(tmp_path, capsys, monkeypatch):
     import dataclasses
 
-    from stub_env import TINY, StubEnv
+    import numpy as np
+
+    from stub_env import TINY
     from uavjax import training
 
-    source = tmp_path / "source"
-    training.train(dataclasses.replace(TINY, algo="sac", total_steps=2 * 16 * 8), source,
-                   progress=False, env=StubEnv())
+    source = tmp_path / "source"  # a checkpoint's config is all that train.py reads of it
+    checkpoint.save(source, 256, {"unused": np.zeros(1)}, {"unused": np.zeros(1)},
+                    dataclasses.replace(TINY, algo="sac"))
     configs = []
 
     def execute(run, *args, **kw):  # the config train.py builds; no second training

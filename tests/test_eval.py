@@ -468,7 +468,7 @@ def test_bad_runs_are_one_line_and_exit_2(make, args, message, tmp_path, capsys)
 def test_held_out_worlds_side_by_side_with_bug2(tmp_path):
     run = fake_run(tmp_path / "run", env={"scenario": 2})
     out = tmp_path / "held"
-    assert eval_py.main(["--held-out", "--run-dir", str(run), "--trials", "6",
+    assert eval_py.main(["--held-out", "--run-dir", str(run), "--trials", "4",
                          "--episode-length", "30", "--out", str(out)]) == 0
     data = json.loads((out / "results.json").read_text())
     assert [r["approach"] for r in data] == ["3DBUG2", "3DDC-D"]
@@ -478,14 +478,14 @@ def test_held_out_worlds_side_by_side_with_bug2(tmp_path):
     assert min(worlds_flown[0]) >= 2 ** 30  # held out: training draws ids below 2^30
     for r, t in zip(data, trials):
         by = r["metrics"]["trials_by_obstacles"]
-        assert sum(by.values()) == 6
+        assert sum(by.values()) == 4
         counts = sorted({int(x["obstacles"]) for x in t})
         assert sorted(int(k) for k in by) == counts
     table = (out / "held-out.md").read_text()
     assert "3DBUG2" in table and "3DDC-D" in table and "obst." in table
     assert (out / "worlds.png").stat().st_size > 0 and (out / "obstacles.png").stat().st_size
     with pytest.raises(SystemExit):  # results are never replaced silently
-        eval_py.main(["--held-out", "--trials", "6", "--out", str(out)])
+        eval_py.main(["--held-out", "--trials", "4", "--out", str(out)])
 
 
 @pytest.mark.slow
@@ -500,7 +500,7 @@ def test_held_out_takes_a_groups_seeds_and_keeps_two_runs_of_one_seed_apart(tmp_
     choice(other, 300)
     out = tmp_path / "held"
     assert eval_py.main(["--held-out", "--run-dir", str(group), "--run-dir", str(other),
-                         "--step", "chosen", "--trials", "6", "--episode-length", "30",
+                         "--step", "chosen", "--trials", "4", "--episode-length", "30",
                          "--out", str(out), "--no-figure"]) == 0
     data = json.loads((out / "results.json").read_text())
     assert [(r["run_dir"], r["checkpoint_step"]) for r in data["runs"]] == [

@@ -32,8 +32,8 @@ def group(cfg, run_dir, seeds=SEEDS, **kw):
 
 @pytest.mark.slow  # (the fast tier keeps the seed axis' branch and refusal tests)
 def test_seed_k_of_a_group_starts_as_the_one_seed_run_and_follows_it():
-    cfg = dataclasses.replace(TINY, learning_starts=0)
-    trainer = training.make_trainer(cfg, StubEnv(cfg.env))
+    cfg = TINY
+    trainer = training.shared_trainer(cfg, StubEnv(cfg.env))  # the group tests' trainer
     both = trainer.init(SEEDS)
     assert np.shape(both.env_steps) == (len(SEEDS),)
     alone = [trainer.init(s) for s in SEEDS]
@@ -215,45 +215,45 @@ def test_the_seed_axis_keeps_every_branch_a_branch():
     assert counts[0] == counts[1] >= 3, counts
 
 
-@pytest.mark.parametrize("updates_per_step", [4, 3])
-def test_the_policy_delay_updates_as_a_reference_loop_does(updates_per_step):
+def test_the_policy_delay_updates_as_a_reference_loop_does():
     """TD3 (delay 2): `_learn`'s updates of two seeds, one `cond` per update, against a
-    reference loop that runs the actor and target step after even critic updates (with 3
-    per env step, from an odd counter)."""
-    cfg = tiny(algo="td3", net="mlp", updates_per_step=updates_per_step, learning_starts=0)
+    reference loop that runs the actor and target step after even critic updates; 3 per env
+    step, from an even and from an odd counter (one compile of each: the counter is traced)."""
+    cfg = tiny(algo="td3", net="mlp", updates_per_step=3, learning_starts=0)
     trainer = training.make_trainer(cfg, StubEnv(cfg.env))
     agent = trainer.agent
-    ts, _ = trainer.chunk(trainer.init([0, 1]))  # a buffer to sample from
-    if updates_per_step % 2:
-        ts = ts.replace(updates=ts.updates + 1)
+    first, _ = trainer.chunk(trainer.init([0, 1]))  # a buffer to sample from
     key = jax.numpy.stack([jax.random.PRNGKey(s) for s in (7, 8)])
     learn = jax.jit(trainer._learn)
-    jaxpr = jax.make_jaxpr(trainer._learn)(ts.params, ts.opt, ts.buffer, key, ts.updates)
+    jaxpr = jax.make_jaxpr(trainer._learn)(first.params, first.opt, first.buffer, key,
+                                           first.updates)
     assert _conds(jaxpr.jaxpr) == 1
-
-    start = int(ts.updates[0])
 
     @jax.jit
     def reference(params, opt, buffer, key, updates):
         for i, k in enumerate(jax.numpy.moveaxis(jax.vmap(
-                lambda k: jax.random.split(k, updates_per_step))(key), 1, 0)):
+                lambda k: jax.random.split(k, 3))(key), 1, 0)):
             k_sample, k_critic, k_actor = jax.numpy.moveaxis(
                 jax.vmap(lambda k: jax.random.split(k, 3))(k), 1, 0)
             seq = jax.vmap(trainer.buffer.sample)(buffer, k_sample).experience
             params, opt, _ = jax.vmap(agent.critic_step)(params, opt, seq, k_critic)
-            if (start + i) % 2 == 0:
-                (params, opt), _ = jax.vmap(agent.actor_step)(params, opt, seq, k_actor)
-        return params, opt, updates + updates_per_step
+            params, opt = jax.lax.cond(
+                (updates[0] + i) % 2 == 0,
+                lambda a: jax.vmap(agent.actor_step)(*a, seq, k_actor)[0], lambda a: a,
+                (params, opt))
+        return params, opt, updates + 3
 
-    got = learn(ts.params, ts.opt, ts.buffer, key, ts.updates)[:3]
-    want = reference(ts.params, ts.opt, ts.buffer, key, ts.updates)
-    np.testing.assert_array_equal(got[2], want[2])
-    for x, y in zip(jax.tree.leaves(got[:2]), jax.tree.leaves(want[:2])):
-        np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-6)
     moved = lambda a, b: any(not np.array_equal(x, y)  # noqa: E731
                              for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
-    assert moved(got[0].actor, ts.params.actor) and moved(got[0].target_critic,
-                                                         ts.params.target_critic)
+    for ts in (first, first.replace(updates=first.updates + 1)):  # even, then odd
+        assert int(ts.updates[0]) % 2 == (ts is not first)
+        got = learn(ts.params, ts.opt, ts.buffer, key, ts.updates)[:3]
+        want = reference(ts.params, ts.opt, ts.buffer, key, ts.updates)
+        np.testing.assert_array_equal(got[2], want[2])
+        for x, y in zip(jax.tree.leaves(got[:2]), jax.tree.leaves(want[:2])):
+            np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-6)
+        assert moved(got[0].actor, ts.params.actor) and moved(got[0].target_critic,
+                                                             ts.params.target_critic)
 
 
 @pytest.mark.slow  # tracing the MJX step alone takes about 15 s

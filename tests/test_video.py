@@ -17,12 +17,15 @@ SHORT = ["--approach", "bug2", "--scenario", "1", "--trials", "3", "--episode-le
 HOLD = 5  # video.frames' default
 
 
-@pytest.mark.slow  # BUG2 compiled for eval.py --video; the fast tier films a hovering drone
-def test_bug2_video_is_the_evaluations_trials(tmp_path):
+@pytest.mark.slow  # a policy's rollout and recording compiled; the fast tier films a hover
+def test_a_runs_video_is_the_evaluations_trials(tmp_path):
+    from test_eval import fake_run
+
     out = tmp_path / "out"
-    assert eval_py.main(SHORT + ["--video", "--video-trials", "2", "--video-format", "gif",
-                                 "--out", str(out), "--no-figure"]) == 0
-    stem = out / "3DBUG2-s1-nav-seed0"
+    run = fake_run(tmp_path / "run")
+    assert eval_py.main(["--run-dir", str(run), *SHORT[2:], "--video", "--video-trials", "2",
+                         "--video-format", "gif", "--out", str(out), "--no-figure"]) == 0
+    stem = out / "3DDC-D-s1-nav-seed0"
     with open(f"{stem}.csv") as f:
         steps = [round(float(r["time_s"]) / 0.2) for r in csv.DictReader(f)]
     gif = Image.open(f"{stem}.gif")

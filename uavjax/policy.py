@@ -34,6 +34,13 @@ class Policy:
     step: int | None = None
     """The checkpoint it came from (None: params given directly, `make_policy`)."""
 
+    @property
+    def signature(self) -> tuple:
+        """What `apply` computes, apart from the params: policies of equal signatures (runs
+        of one approach and widths, whatever their seed, length or world) share compiled
+        code (uavjax.protocol's rollouts)."""
+        return signature(self.config)
+
     def __call__(self, obs: jnp.ndarray, carry: Any = None):
         if jnp.shape(obs)[-1] != self.obs_size:
             raise ValueError(f"this policy takes observations of size {self.obs_size}, got "
@@ -56,6 +63,15 @@ def load_policy(run_dir: str | Path, step: int | None = None) -> Policy:
     template, _ = jax.eval_shape(agent.init, jax.random.PRNGKey(0))
     params = checkpoint.restore_policy(run_dir, template.actor, step)
     return dataclasses.replace(make_policy(config, params), step=step)
+
+
+def signature(config: TrainConfig) -> tuple:
+    """The fields of a config that the deterministic policy of its actor depends on: the
+    head (SAC's Gaussian mode or a tanh), the network and its widths, the matmul dtype,
+    the memoryless LSTM, and the observation's size and scale (from the env)."""
+    return (config.algo == "sac", config.net, config.memoryless, config.lstm_size,
+            config.mlp_hidden, config.matmul_dtype, observation.size(config.env),
+            tuple(observation.scale(config.env)))
 
 
 def make_policy(config: TrainConfig, params: Any) -> Policy:

@@ -213,8 +213,8 @@ class Cell:
         return out
 
 
-# Compiled rollouts, kept by what fixes them: an approach's trials on the same setting (other
-# seeds, other checkpoints of one shape) compile once per process.
+# Compiled rollouts, kept by what fixes them: the setting, the trial count and what the policy
+# computes (Policy.signature): other seeds, checkpoints and runs of one kind compile once.
 _ROLLOUTS: dict[tuple, Any] = {}
 
 
@@ -227,9 +227,7 @@ def rollout_policy(env, policy: Policy | None):
 
 
 def _rollout(env, trials: int, policy: Policy | None):
-    shape = None if policy is None else dataclasses.replace(
-        policy.config, seed=0, total_steps=1, eval_every=1)  # what the actor's shape is not
-    key = (env.config, trials, shape)
+    key = (env.config, trials, None if policy is None else policy.signature)
     if key not in _ROLLOUTS:
         fn, init = rollout_policy(env, policy)
         _ROLLOUTS[key] = jax.jit(evaluation.make_rollout(  # trials split over the devices
