@@ -195,8 +195,10 @@ def test_docs_options_md_is_generated_from_the_config_tree():
 
 @pytest.mark.parametrize("args, message", [
     (["train.py", "--run-dir", "README.md/x"], "is a file, not a folder"),
-    (["train.py", "--xml-path", "/nonexistent.xml"], "MJCF file not found: /nonexistent.xml"),
-    (["train.py", "--xml-path", "pyproject.toml"], "malformed MJCF pyproject.toml"),
+    pytest.param(["train.py", "--xml-path", "/nonexistent.xml"],
+                 "MJCF file not found: /nonexistent.xml", marks=pytest.mark.slow),
+    pytest.param(["train.py", "--xml-path", "pyproject.toml"], "malformed MJCF pyproject.toml",
+                 marks=pytest.mark.slow),  # (in-process in the fast tier, above)
     (["eval.py", "--paper", "--runs", "/nonexistent"], "runs folder not found"),
 ])
 def test_scripts_exit_2_without_a_traceback(args, message):
