@@ -27,7 +27,7 @@ from uavjax import cli
 
 
 def _parser() -> tuple[cli.Parser, list[str]]:
-    from uavjax.agents.config import APPROACHES, TrainConfig, preset_values
+    from uavjax.agents.config import APPROACHES, PRESETS, TrainConfig, preset_values
 
     parser = cli.Parser(prog="train.py", description=__doc__.splitlines()[0],
                         epilog=__doc__.split("\n\n", 1)[1],
@@ -35,6 +35,10 @@ def _parser() -> tuple[cli.Parser, list[str]]:
     parser.add_argument("--approach", choices=list(APPROACHES),
                         help="paper name: its preset of --algo, --net and the values listed "
                              "beside the defaults below")
+    parser.add_argument("--preset", choices=list(PRESETS),
+                        help="a named preset on top of the approach's: paper = the paper's "
+                             "hyper-parameters (the defaults listed below, without the "
+                             "approach's own values)")
     parser.add_argument("--run-dir", default=None, type=Path,
                         help="where logs and checkpoints go (default runs/<algo>-<net>-...)")
     parser.add_argument("--resume", default=None, metavar="RUN_DIR", type=Path,
@@ -67,7 +71,8 @@ def main(argv: list[str] | None = None) -> int:
         jax.distributed.initialize()
     cli.enable_compilation_cache()
     request = launch.TrainRequest(
-        options=cli.given_options(args, names), approach=args.approach, run_dir=args.run_dir,
+        options=cli.given_options(args, names), approach=args.approach, preset=args.preset,
+        run_dir=args.run_dir,
         resume=args.resume, seeds=args.seeds, paper=args.paper, devices=args.devices,
         progress=not args.no_progress,
         command=shlex.join(["python", "train.py", *(sys.argv[1:] if argv is None else argv)]))

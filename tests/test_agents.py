@@ -424,6 +424,8 @@ def test_each_approach_is_its_preset(algo, net, approach, tau, critic_lr):
             approach_config(approach, algo="td3" if algo != "td3" else "sac")
     given = approach_config(algo=algo, net=net, tau=0.1, critic_lr=5e-4)
     assert (given.tau, given.critic_lr) == (0.1, 5e-4)
+    paper = approach_config(algo=algo, net=net, preset_name="paper")  # the paper's values
+    assert paper == TrainConfig(algo=algo, net=net, seq_len=cfg.seq_len, burn_in=cfg.burn_in)
     assert TrainConfig.from_json(cfg.to_json()) == cfg
     with pytest.raises(ValueError, match="tau must be in"):
         approach_config(algo=algo, net=net, tau=0.0)
@@ -437,6 +439,8 @@ def test_preset_values_list_what_each_preset_changes():
     assert set(APPROACHES) == {"3DDC-D", "3DDC-S", "3DNDRL-D", "3DNDRL-S"}
     with pytest.raises(ValueError, match="unknown approach 'PPO'"):
         approach_config("PPO")
+    with pytest.raises(ValueError, match="unknown preset 'fast'"):
+        approach_config("3DDC-D", preset_name="fast")
 
 
 def test_a_run_of_an_earlier_version_reads_unless_it_used_a_removed_option():

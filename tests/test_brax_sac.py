@@ -1,4 +1,7 @@
-"""brax's own SAC trains on the uavjax env unchanged (through brax's Env interface)."""
+"""brax's own SAC trains through uavjax's env interface unchanged (brax's `Env`, our
+`wrap_for_training` as its `wrap_env_fn`), in the stub env that has the real env's interface,
+observation layout, metrics and info (brax's SAC on the MJX env at length:
+benchmarks/brax_sac.py)."""
 
 import functools
 
@@ -9,12 +12,13 @@ from brax.training.agents.sac import networks as sac_networks
 from brax.training.agents.sac import train as sac
 
 import uavjax.envs as envs
+from stub_env import CONFIG, StubEnv
 
-pytestmark = pytest.mark.slow  # brax's own SAC compiles for about a minute
+pytestmark = pytest.mark.slow  # brax's own SAC compiles its programs
 
 
-def test_brax_sac_runs_on_our_env():
-    env = envs.make(scenario=1, task="nav", wind=True)
+def test_brax_sac_runs_on_our_env_interface():
+    env = StubEnv(CONFIG)
     progress = []
     make_policy, params, metrics = sac.train(
         environment=env,

@@ -54,8 +54,9 @@ def one_line_exit_2(main, args, capsys) -> str:
     (["--xml-path", "/nonexistent.xml"], "MJCF file not found: /nonexistent.xml"),
     (["--xml-path", "README.md"], "malformed MJCF README.md"),
     (["--resume", "README.md"], "run directory not found: README.md"),
-    (["--curriculum-steps", "-1"], "curriculum_steps must be a non-negative integer"),
-    (["--curriculum-xy-range", "0"], "curriculum_xy_range must be positive, got 0.0"),
+    (["--schedule", "sometimes"], "invalid choice: 'sometimes' (choose from none"),
+    (["--stop-success", "1.5"], "stop_success must be in (0, 1], got 1.5"),
+    (["--stop-evals", "0"], "stop_evals must be a positive integer, got 0"),
     (["--resume", "no/such/run"], "run directory not found"),
     (["--init-from", "no/such/run"], "cannot start from no/such/run: run directory not found"),
     (["--run-dir", "README.md/run"], "README.md is a file, not a folder"),
@@ -133,6 +134,20 @@ def test_single_eval_never_replaces_its_files_without_overwrite(tmp_path, capsys
 ])
 def test_bench_and_plot_bad_input(main, args, message, capsys):
     assert message in one_line_exit_2(main, args, capsys)
+
+
+def test_time_to_success_reads_the_first_crossing(tmp_path, capsys):
+    """benchmarks/time_to_success.py: a run's first evaluation at the success, from its
+    progress.csv; --brax times one seed."""
+    from benchmarks import time_to_success
+
+    path = tmp_path / "progress.csv"
+    assert time_to_success.crossing(path, 0.9) is None  # no file yet
+    path.write_text("step,eval_success\n0,0.0\n33600,0.88\n67200,0.91\n100800,0.95\n")
+    assert time_to_success.crossing(path, 0.9) == 67200
+    assert time_to_success.crossing(path, 0.99) is None
+    assert "--brax times one seed" in one_line_exit_2(
+        time_to_success.main, ["--brax", "--seeds", "0,1"], capsys)
 
 
 def test_bench_compare_reads_train_options_and_alternates_two_trainers():

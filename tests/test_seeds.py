@@ -182,6 +182,53 @@ def test_train_seeds_trains_a_group_and_resume_continues_it(tmp_path, capsys, mo
         train_py.main, ["--resume", str(group), "--seeds", "0,3"], capsys)
 
 
+def successes(run_dir) -> list[float]:
+    return [float(r["eval_success"]) for r in rows(run_dir / "progress.csv")]
+
+
+@pytest.mark.slow
+def test_the_stop_rule_ends_a_seed_while_the_group_goes_on(tmp_path, capsys):
+    """--stop-success T --stop-evals 1 on the group of SEEDS (an easy stub: arrival within
+    1.2 m, so that the seeds' evaluations differ from the first): a seed whose evaluation
+    reaches T ends there (its checkpoint of that step its last, progress.csv's `stopped`
+    saying why) while the others go on to the end, the stopped seed's rows those of the run
+    without the rule; a resume trains only the seeds that go on, and a sweep's planning
+    counts the stopped seed as done."""
+    easy = dataclasses.replace(TINY, env=dataclasses.replace(TINY.env, arrival_radius=1.2),
+                               eval_every=128)
+    group(easy, tmp_path / "plain")
+    history = {s: successes(training.seed_dir(tmp_path / "plain", s)) for s in SEEDS}
+    # The best seed's best evaluation after the first (not reached by every seed).
+    first = max(SEEDS, key=lambda s: max(history[s][1:-1]))
+    target = max(history[first][1:-1])
+    assert any(max(h[1:]) < target for h in history.values()), history
+    rule = dataclasses.replace(easy, stop_success=target, stop_evals=1)
+    group(rule, tmp_path / "rule")
+    for s in SEEDS:
+        run = training.seed_dir(tmp_path / "rule", s)
+        got, plain = successes(run), history[s]
+        reached = [i for i, v in enumerate(plain) if i > 0 and v >= target]  # trained
+        if reached and reached[0] < len(plain) - 1:  # stops there; its rows as without it
+            stop = reached[0]
+            assert got == plain[:stop + 1]
+            assert checkpoint.latest_step(run) == 128 * stop
+            assert rows(run / "progress.csv")[-1]["stopped"] == \
+                f"success held {target:g} for 1 evaluations"
+        else:  # to the end
+            assert checkpoint.latest_step(run) == easy.total_steps
+            assert rows(run / "progress.csv")[-1]["stopped"] in ("total steps",
+                                                                 f"success held {target:g} "
+                                                                 "for 1 evaluations")
+    assert checkpoint.latest_step(training.seed_dir(tmp_path / "rule", first)) < \
+        easy.total_steps
+    # Resumed longer, only the seeds that went on train; the stopped one stays as it was.
+    before = rows(training.seed_dir(tmp_path / "rule", first) / "progress.csv")
+    longer = dataclasses.replace(rule, total_steps=easy.total_steps + 256)
+    final = group(longer, tmp_path / "rule", resume=True)
+    assert rows(training.seed_dir(tmp_path / "rule", first) / "progress.csv") == before
+    assert final[SEEDS.index(first)]["stopped"].startswith("success held")
+
+
 def test_a_group_refuses_repeated_seeds_and_a_taken_directory(tmp_path):
     with pytest.raises(ValueError, match="distinct"):
         group(TINY, tmp_path, seeds=(1, 1))

@@ -20,6 +20,7 @@ from stub_env import CONFIG as STUB
 from stub_env import TINY, StubEnv, tiny
 from benchmarks import reliability
 from uavjax import checkpoint, training
+from uavjax.agents.config import Stage, TrainConfig
 from uavjax.plot import moving_average, reward_figure, success_figure
 from uavjax.runlog import RunLog
 
@@ -123,42 +124,68 @@ def test_same_seed_same_run_other_seed_other_run(tmp_path):
     assert "episodes.csv differs" in reliability._same_run(tmp_path / "a", tmp_path / "c")
 
 
+SCHEDULE = (Stage(0, target_xy_range=0.15, expl_noise_max=0.4),
+            Stage(256, fresh_buffer=True, warmup=64))
+
+
+def test_a_schedules_stage_configs_and_bad_schedules():
+    """A stage changes what it sets and nothing else; a stage's warm-up is learning_starts
+    counted from its start; stages in order, each a valid env."""
+    cfg = dataclasses.replace(TINY, schedule=SCHEDULE)
+    assert [cfg.stage_at(s) for s in (0, 255, 256, 10_000)] == [0, 0, 1, 1]
+    assert TINY.stage_at(0) is None and cfg.stage_config(None) == TINY
+    near, after = cfg.stage_config(0), cfg.stage_config(1)
+    assert (near.env.target_xy_range, near.expl_noise_max, near.learning_starts) == (
+        0.15, 0.4, TINY.learning_starts)
+    assert (after.env, after.expl_noise_max, after.learning_starts) == (TINY.env, None, 320)
+    assert TrainConfig.from_json(cfg.to_json()) == cfg  # the stages in config.json
+    with pytest.raises(ValueError, match="increasing steps"):
+        dataclasses.replace(TINY, schedule=SCHEDULE[::-1])
+    with pytest.raises(ValueError, match="blocked_targets needs obstacles"):
+        dataclasses.replace(TINY, schedule=(Stage(0, blocked_targets=0.5),))
+    with pytest.raises(ValueError, match="warmup must be a non-negative integer"):
+        Stage(10, warmup=-1)
+
+
 @pytest.mark.slow
-def test_a_curriculum_draws_its_first_targets_nearer_and_evaluates_the_task(tmp_path):
-    """--curriculum-steps 256 --curriculum-xy-range 0.15 in the stub (targets within 1.5 m
-    of the start per axis, within 0.15 m in x, y for the curriculum; episodes of 20 steps,
-    so every env starts an episode in each 256-transition stage): at the checkpoint of 256
-    every env's target is near, at 512 they are over the whole range again; the
-    evaluations are those of the run without a curriculum (the same episodes, the task as
-    given), and the run resumes inside the curriculum as an uninterrupted one."""
-    cur = dataclasses.replace(TINY, curriculum_steps=256, curriculum_xy_range=0.15)
-    train(cur, tmp_path / "cur")
-    train(TINY, tmp_path / "plain")
-    template = training.seed_state(training.make_trainer(TINY, StubEnv()).init(),
-                                   0).replace(buffer=None)  # (only the latest keeps it)
+def test_a_schedule_trains_its_stages_and_evaluates_the_task(tmp_path):
+    """In the stub (targets within 1.5 m of the start per axis; episodes of 20 steps, so
+    every env starts an episode in each 256-transition stage): the first stage's targets
+    lie within its 0.15 m in x, y (the checkpoint of 256), the second's over the env's range
+    (512); the second starts with an empty buffer (its first chunk stores 16 steps and, in
+    its 64-transition warm-up and before a whole sequence is stored, updates 5 times); the
+    evaluations are those of the run without a schedule (the same episodes, the task as
+    given); a run stopped at the stage boundary resumes as an uninterrupted one."""
+    cfg = dataclasses.replace(TINY, schedule=SCHEDULE, eval_every=128, keep_checkpoints=True)
+    train(cfg, tmp_path / "sched")
+    train(dataclasses.replace(TINY, eval_every=128, keep_checkpoints=True), tmp_path / "plain")
+    template = training.seed_state(training.make_trainer(TINY, StubEnv()).init(), 0)
+
+    def state_at(run, step):
+        return checkpoint.restore_state(run, template.replace(buffer=None), step=step)[1]
 
     def target_offsets(run, step):
-        state = checkpoint.restore_state(run, template, step=step)[1]
-        return np.abs(np.asarray(state.env_state.info["target"])
+        return np.abs(np.asarray(state_at(run, step).env_state.info["target"])
                       - np.asarray(STUB.start, np.float32))
 
-    near, far = target_offsets(tmp_path / "cur", 256), target_offsets(tmp_path / "cur", 512)
+    near, far = target_offsets(tmp_path / "sched", 256), target_offsets(tmp_path / "sched", 512)
     assert np.all(near[:, :2] <= 0.15 + 1e-6) and near[:, 2].max() > 0.15
     assert far[:, :2].max() > 0.5
     assert target_offsets(tmp_path / "plain", 256)[:, :2].max() > 0.5
-    cur_rows, plain_rows = read_rows(tmp_path / "cur" / "progress.csv"), \
-        read_rows(tmp_path / "plain" / "progress.csv")
-    assert [r["eval_target_distance"] for r in cur_rows] == \
-        [r["eval_target_distance"] for r in plain_rows]
-    assert cur_rows != plain_rows  # it trained on other episodes
-    # Stopped at 128 (inside the curriculum) and resumed: the same run.
-    train(dataclasses.replace(cur, total_steps=128, eval_every=128), tmp_path / "part")
-    train(dataclasses.replace(cur, eval_every=128), tmp_path / "part", resume=True)
-    train(dataclasses.replace(cur, eval_every=128), tmp_path / "whole")
-    assert read_rows(tmp_path / "part" / "progress.csv") == \
-        read_rows(tmp_path / "whole" / "progress.csv")
-    assert read_rows(tmp_path / "part" / "episodes.csv") == \
-        read_rows(tmp_path / "whole" / "episodes.csv")
+    before, after = state_at(tmp_path / "sched", 256), state_at(tmp_path / "sched", 384)
+    assert int(after.updates) - int(before.updates) == 16 - cfg.sample_length + 1
+    sched, plain = (read_rows(tmp_path / n / "progress.csv") for n in ("sched", "plain"))
+    assert [r["eval_target_distance"] for r in sched] == \
+        [r["eval_target_distance"] for r in plain]
+    assert sched != plain  # it trained on other episodes
+    train(dataclasses.replace(cfg, total_steps=256), tmp_path / "part")
+    train(cfg, tmp_path / "part", resume=True)
+    for name in ("progress.csv", "episodes.csv"):
+        assert read_rows(tmp_path / "part" / name) == read_rows(tmp_path / "sched" / name)
+    _, whole = checkpoint.restore_state(tmp_path / "sched", template)
+    _, part = checkpoint.restore_state(tmp_path / "part", template)
+    for x, y in zip(jax.tree.leaves(whole), jax.tree.leaves(part)):
+        np.testing.assert_array_equal(x, y)
 
 
 def test_blocked_targets_weight_training_and_the_evaluation_flies_the_task():

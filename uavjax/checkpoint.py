@@ -39,8 +39,8 @@ from uavjax.agents.config import TrainConfig
 from uavjax.configtree import diff, flag
 from uavjax.errors import UsageError
 
-# The fields that --resume may change (neither touches the training state).
-RESUMABLE = ("total_steps", "keep_checkpoints")
+# The fields that --resume may change (none touches the training state).
+RESUMABLE = ("total_steps", "keep_checkpoints", "stop_success", "stop_evals")
 # The item of the state's subtree `buffer`, which only the latest checkpoint keeps.
 BUFFER = "buffer"
 
@@ -241,8 +241,7 @@ def check_resume(run_dir: str | Path, wanted: TrainConfig) -> None:
         if name not in RESUMABLE:
             raise CheckpointError(
                 f"{run_dir} was trained with {name}={old!r}, not {new!r}; --resume takes the "
-                f"run's options (only {' and '.join(flag(n) for n in RESUMABLE)} may "
-                "change)")
+                f"run's options (only {', '.join(flag(n) for n in RESUMABLE)} may change)")
 
 
 def restore_state(run_dir: str | Path, template: Any, report=print,

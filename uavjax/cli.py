@@ -11,7 +11,7 @@ import sys
 import typing
 from typing import Any, NoReturn
 
-from uavjax.configtree import base_type, field_types, flag
+from uavjax.configtree import base_type, field_types, flag, name_of
 from uavjax.errors import UsageError
 
 
@@ -103,6 +103,15 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type,
         help_text = f.metadata.get("help", "").replace("%", "%%")
         kw: dict[str, Any] = {"default": None, "dest": f.name}
         choices = f.metadata.get("choices")
+        named = f.metadata.get("names")
+        if named is not None:  # a value given by name (the schedule)
+            shown = [f"default {name_of(named, default)}"] + [
+                f"{name} {name_of(named, v)}"
+                for name, v in (presets or {}).get(f.name, {}).items()]
+            group.add_argument(flag(f.name), type=_named(named), metavar="{" + ",".join(named)
+                               + "}", help=f"{help_text} ({'; '.join(shown)})", **kw)
+            added.append(f.name)
+            continue
         if hint is bool:  # --name / --no-name
             group.add_argument(flag("no_" + f.name), action="store_const", const=False,
                                dest=f.name, help=f"off: {help_text}")
@@ -120,6 +129,17 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type,
         group.add_argument(flag(f.name), help=help_text, **kw)
         added.append(f.name)
     return added
+
+
+def _named(named: dict[str, Any]):
+    """Text -> the value it names (an unknown name: argparse's one-line error)."""
+    def parse(text: str):
+        if text not in named:
+            raise argparse.ArgumentTypeError(f"invalid choice: {text!r} (choose from "
+                                             f"{', '.join(named)})")
+        return named[text]
+
+    return parse
 
 
 def _choice(choices: tuple):

@@ -19,10 +19,13 @@ from uavjax.errors import UsageError
 
 
 def option(default: Any, help: str, choices: tuple | None = None,  # noqa: A002
-           cli: bool = True, **kw) -> Any:
+           cli: bool = True, names: dict[str, Any] | None = None, **kw) -> Any:
     """A dataclass field with its help text (and, for the command line, its choices; with
-    `cli=False` a field that the scripts set themselves and train.py does not offer)."""
+    `cli=False` a field that the scripts set themselves and train.py does not offer; with
+    `names`, values the command line gives by name)."""
     meta = {"help": help, "cli": cli} | ({"choices": choices} if choices is not None else {})
+    if names is not None:
+        meta["names"] = names
     if isinstance(default, (list, dict, set)) or dataclasses.is_dataclass(default):
         return dataclasses.field(default_factory=lambda: default, metadata=meta, **kw)
     return dataclasses.field(default=default, metadata=meta, **kw)
@@ -63,8 +66,11 @@ def from_dict(cls: type, data: dict, where: str = "") -> Any:
         hint, _ = base_type(hints[name])
         if dataclasses.is_dataclass(hint) and value is not None and not isinstance(value, hint):
             value = from_dict(hint, value, f"{where}.{name}")
-        elif typing.get_origin(hint) is tuple and isinstance(value, list):
-            value = tuple(value)
+        elif typing.get_origin(hint) is tuple and isinstance(value, (list, tuple)):
+            item = typing.get_args(hint)[0]  # tuple[Stage, ...]: dataclasses from dicts
+            value = tuple(from_dict(item, v, f"{where}.{name}[{i}]") if isinstance(v, dict)
+                          and dataclasses.is_dataclass(item) else v
+                          for i, v in enumerate(value))
         kw[name] = value
     return cls(**kw)
 
@@ -107,3 +113,8 @@ def replace(config: Any, flat: dict[str, Any]) -> Any:
         fields[name] = (dataclasses.replace(nested, **value) if isinstance(value, dict)
                         and dataclasses.is_dataclass(nested) else value)
     return dataclasses.replace(config, **fields)
+
+
+def name_of(named: dict[str, Any], value: Any) -> str:
+    """The name of `value` among `named` (an option's `names`), else "custom"."""
+    return next((name for name, v in named.items() if v == value), "custom")

@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from uavjax import checkpoint, configtree, paths, training
+from uavjax import checkpoint, configtree, paths, runlog, training
 from uavjax.agents.config import PAPER_BUDGETS, TrainConfig, approach_config
 from uavjax.errors import UsageError
 
@@ -33,6 +33,8 @@ class TrainRequest:
     options: dict[str, Any]
     """The config fields given, by dotted name ("algo", "env.scenario", ...)."""
     approach: str | None = None
+    preset: str | None = None
+    """A named preset on top of the approach's (uavjax.agents.config.PRESETS)."""
     run_dir: Path | None = None
     resume: Path | None = None
     seeds: list[int] | None = None
@@ -54,10 +56,10 @@ class Job:
 
 
 def new_config(options: dict[str, Any], approach: str | None = None,
-               seed: int | None = None) -> TrainConfig:
-    """The config of a new run: the preset of `approach` (or of the options' algo and net)
-    with `options` on top; with init_from, the source run's algo, net and widths unless
-    given (of `seed`'s run, where the source is a group)."""
+               seed: int | None = None, preset: str | None = None) -> TrainConfig:
+    """The config of a new run: the preset of `approach` (or of the options' algo and net),
+    the named `preset` on top of it, then `options`; with init_from, the source run's algo,
+    net and widths unless given (of `seed`'s run, where the source is a group)."""
     options = dict(options)
     if approach is not None and {"algo", "net"} & set(options):
         raise UsageError("--approach sets --algo and --net; give one or the other")
@@ -67,7 +69,7 @@ def new_config(options: dict[str, Any], approach: str | None = None,
         saved = checkpoint.learner_source_config(source)
         options = {name: getattr(saved, name) for name in checkpoint.NETWORK_FIELDS} | options
     try:
-        return approach_config(approach, **configtree.nest(options))
+        return approach_config(approach, preset_name=preset, **configtree.nest(options))
     except TypeError as err:
         raise UsageError(str(err)) from None
 
@@ -85,8 +87,9 @@ def plan(request: TrainRequest) -> list[Job]:
             raise UsageError("--resume RUN_DIR names the run; drop --run-dir")
         if seeds is not None:
             raise UsageError("--resume continues the run's own seeds; drop --seeds")
-        if request.approach:
-            raise UsageError("--resume continues the run's approach; drop --approach")
+        if request.approach or request.preset:
+            raise UsageError("--resume continues the run's approach; drop --approach and "
+                             "--preset")
         where = request.resume
         if not where.is_dir():
             raise UsageError(f"run directory not found: {where}")
@@ -95,7 +98,8 @@ def plan(request: TrainRequest) -> list[Job]:
         saved = checkpoint.read_config(training.seed_dir(where, seeds[0]) if seeds else where)
         config = configtree.replace(saved, opts)
     else:
-        config = new_config(opts, request.approach, seeds[0] if seeds else None)
+        config = new_config(opts, request.approach, seeds[0] if seeds else None,
+                            request.preset)
         where = request.run_dir or default_run_dir(config, seeds)
     return [_job(config, seeds, where, bool(request.resume), request.devices)]
 
@@ -128,12 +132,15 @@ def _paper_plan(request: TrainRequest) -> list[Job]:
     jobs = []
     for (approach, scenario), budget in PAPER_BUDGETS.items():
         config = new_config(options | {"total_steps": budget, "env.scenario": scenario},
-                            approach)
+                            approach, preset=request.preset)
         group_dir = root / f"{approach}-s{scenario}"
         todo: dict[str, list[int]] = {"done": [], "resume": [], "new": []}
         for s in seeds:
-            step = checkpoint.latest_step(training.seed_dir(group_dir, s))
-            todo["new" if step is None else "done" if step >= budget else "resume"].append(s)
+            run_dir = training.seed_dir(group_dir, s)
+            step = checkpoint.latest_step(run_dir)
+            finished = step is not None and (step >= budget or (
+                training.ended(run_dir) and training.is_target_stop(runlog.stopped(run_dir))))
+            todo["new" if step is None else "done" if finished else "resume"].append(s)
         print(f"train.py --paper: {approach} scenario {scenario}, {budget:,} steps: "
               + ", ".join(f"{k} {v}" for k, v in todo.items() if v))
         for key in ("resume", "new"):
@@ -222,8 +229,9 @@ def execute(job: Job, prog: str, progress: bool, devices: int | None,
         sys.unraisablehook = hook
         training.STOP.clear()
     for result, path in zip(results, run.run_dirs):
-        print(f"{prog}: done in {time.time() - start:.0f} s: step {int(result['step']):,}, "
-              f"eval success {result['eval_success']:.2f}, collision "
-              f"{result['eval_collision']:.2f}, time-out {result['eval_timeout']:.2f}; "
-              f"policy: uavjax.load_policy('{path}')")
+        why = result.get("stopped") or ""
+        print(f"{prog}: done in {time.time() - start:.0f} s: step {int(result['step']):,}"
+              f"{f' ({why})' if why else ''}, eval success {result['eval_success']:.2f}, "
+              f"collision {result['eval_collision']:.2f}, time-out "
+              f"{result['eval_timeout']:.2f}; policy: uavjax.load_policy('{path}')")
     return 0

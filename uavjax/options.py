@@ -12,7 +12,7 @@ import dataclasses
 from pathlib import Path
 
 from uavjax.agents.config import APPROACHES, NET_PRESETS, TrainConfig, preset_values
-from uavjax.configtree import base_type, field_types, flag
+from uavjax.configtree import base_type, field_types, flag, name_of
 from uavjax.envs.config import EnvConfig
 
 
@@ -37,9 +37,11 @@ def _table(cls: type, presets: dict) -> list[str]:
             option += f" / {flag('no_' + f.name)}"
         if not f.metadata.get("cli", True):
             option = f"({f.name}: not an option)"
-        own = "; ".join(f"{name}: {_shown(v)}" for name, v in presets.get(f.name, {}).items())
+        named = f.metadata.get("names")
+        shown = (lambda v: name_of(named, v)) if named else _shown  # noqa: E731
+        own = "; ".join(f"{name}: {shown(v)}" for name, v in presets.get(f.name, {}).items())
         help_text = f.metadata["help"].replace("|", "\\|")
-        lines.append(f"| `{option}` | {_shown(f.default)} | {own} | {help_text} |")
+        lines.append(f"| `{option}` | {shown(f.default)} | {own} | {help_text} |")
     return lines
 
 

@@ -29,6 +29,7 @@ class RunLog:
         else:
             for path in (self.progress_path, self.episodes_path):
                 _truncate_after(path, resume_step)
+            _reopen(self.progress_path)
         self._progress_fields: list[str] | None = _header(self.progress_path)
         if not self.episodes_path.exists():
             with self.episodes_path.open("w", newline="") as f:
@@ -70,11 +71,46 @@ def read_episodes(run_dir: str | Path) -> dict[str, list[float]]:
     return {k: [float(r[k]) for r in rows] for k in EPISODE_FIELDS}
 
 
-def last_progress_row(run_dir: str | Path) -> dict[str, float]:
-    """The last row of progress.csv, as numbers."""
+def last_progress_row(run_dir: str | Path) -> dict[str, float | str]:
+    """The last row of progress.csv, as numbers (a column of text, `stopped`, as text)."""
     with (Path(run_dir) / "progress.csv").open() as f:
         rows = list(csv.DictReader(f))
-    return {k: float(v) if v not in ("", "nan") else float("nan") for k, v in rows[-1].items()}
+    return {k: _number(v) if k != "stopped" else v for k, v in rows[-1].items()}
+
+
+def progress_column(run_dir: str | Path, name: str) -> list[float]:
+    """One column of progress.csv, as numbers ([] where the file or the column is not)."""
+    path = Path(run_dir) / "progress.csv"
+    if not path.exists():
+        return []
+    with path.open() as f:
+        return [_number(r[name]) for r in csv.DictReader(f) if r.get(name) is not None]
+
+
+def stopped(run_dir: str | Path) -> str:
+    """The last progress row's `stopped` ("" where the run goes on, or has no log)."""
+    path = Path(run_dir) / "progress.csv"
+    if not path.exists():
+        return ""
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    return (rows[-1].get("stopped") or "") if rows else ""
+
+
+def _number(text: str) -> float:
+    return float(text) if text not in ("", "nan") else float("nan")
+
+
+def _reopen(path: Path) -> None:
+    """Clear the `stopped` of progress.csv's last row: a resumed run goes on from there,
+    and its log reads as an uninterrupted run's."""
+    if not path.exists():
+        return
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    if rows and rows[-1].get("stopped"):
+        rows[-1]["stopped"] = ""
+        _rewrite(path, list(rows[0]), rows)
 
 
 def _header(path: Path) -> list[str] | None:

@@ -42,7 +42,7 @@ from uavjax.agents.replay import Transition, make_buffer
 from uavjax.checkpoint import group_seeds, seed_dir
 from uavjax.envs import scene
 from uavjax.errors import UsageError
-from uavjax.runlog import WINDOW, RunLog, last_progress_row, read_episodes
+from uavjax.runlog import WINDOW, RunLog, last_progress_row, progress_column, read_episodes, stopped
 
 # Learner metrics, averaged over a chunk's updates.
 LOSSES = ("critic_loss", "actor_loss", "q", "alpha")
@@ -91,6 +91,7 @@ class Trainer:
                                   cfg.sample_length)
         self.chunk = jax.jit(self._chunk, donate_argnums=0)
         self._init_jit = jax.jit(self._init)
+        self._fresh_jit = jax.jit(self._fresh, donate_argnums=0)
         # The periodic evaluation of every seed's actor on its own episode set, in the task's
         # env: blocked_targets weights the training targets only.
         self.eval_env = self.env
@@ -132,11 +133,7 @@ class Trainer:
         env_state = self._env(self.train_env.reset, env_keys)
         seeds = keys.shape[0]
         carry = self.agent.initial_carry((seeds, cfg.num_envs))
-        obs0 = env_state.obs[0, 0]
-        example = Transition(obs=obs0, action=jnp.zeros(3), reward=jnp.zeros(()),
-                             terminal=jnp.zeros(()), next_obs=obs0, first=jnp.zeros(()),
-                             carry=self.agent.initial_carry())
-        buffer = jax.vmap(lambda _: self.buffer.init(example))(jnp.arange(seeds))
+        buffer = self._empty_buffers(seeds)
         zeros = jnp.zeros((seeds,), jnp.int32)
         ts = TrainingState(params=params, opt=opt, env_state=env_state, carry=carry,
                            first=jnp.ones((seeds, cfg.num_envs)), buffer=buffer, rng=rng,
@@ -148,6 +145,24 @@ class Trainer:
         # the chunk compiles once for a fresh run, a resume and --init-from alike.
         return sharding.constrain_state(self.mesh, jax.tree.map(
             lambda x: jnp.array(x, dtype=x.dtype, copy=True), ts))
+
+    def _empty_buffers(self, seeds: int):
+        """Empty replay buffers of `seeds` seeds (stacked)."""
+        obs = jnp.zeros(self.agent.obs_size)
+        example = Transition(obs=obs, action=jnp.zeros(3), reward=jnp.zeros(()),
+                             terminal=jnp.zeros(()), next_obs=obs, first=jnp.zeros(()),
+                             carry=self.agent.initial_carry())
+        return jax.vmap(lambda _: self.buffer.init(example))(jnp.arange(seeds))
+
+    def fresh_buffers(self, ts: TrainingState) -> TrainingState:
+        """`ts` with every seed's replay buffer emptied (a schedule's stage that starts
+        afresh); jitted, placed as the state is."""
+        return self._fresh_jit(ts)
+
+    def _fresh(self, ts: TrainingState) -> TrainingState:
+        empty = self._empty_buffers(ts.first.shape[0])
+        return sharding.constrain_state(self.mesh, ts.replace(buffer=jax.tree.map(
+            lambda x, e: jnp.asarray(e, x.dtype), ts.buffer, empty)))
 
     def _env(self, fn, *args):
         """`fn` of the batched training env on (seeds, envs, ...) arguments: the seeds'
@@ -269,15 +284,15 @@ def make_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None,
 
 def shared_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None,
                    devices: int | None = None) -> Trainer:
-    """The Trainer that `train` and `train_group` use for `config`, kept per
-    config less its seed, length, evaluation period, init_from, keep_checkpoints and
-    curriculum (the trainer takes the seed as an argument; the others belong to the Python
-    loop, the initial state and the checkpoints): runs of one shape in one process (a
+    """The Trainer that `train` and `train_group` use for `config`, kept per config less
+    what the Python loop, the initial state and the checkpoints take care of (the seed, the
+    length, the evaluation period, init_from, keep_checkpoints, the schedule and the stop
+    rule; the trainer takes the seed as an argument): runs of one shape in one process (a
     resume, other seeds, the tests) compile once."""
     return _trainer(dataclasses.replace(config, seed=0, total_steps=1, eval_every=1,
-                                        init_from=None, keep_checkpoints=False,
-                                        curriculum_steps=0,
-                                        curriculum_xy_range=TrainConfig.curriculum_xy_range),
+                                        init_from=None, keep_checkpoints=False, schedule=(),
+                                        stop_success=None,
+                                        stop_evals=TrainConfig.stop_evals),
                     env, devices)
 
 
@@ -347,6 +362,8 @@ class Run:
     """The step it continues from (None: a new run)."""
     sources: list[Path] | None
     """The run each seed fine-tunes from (init_from), or None."""
+    ended: tuple[int, ...] = ()
+    """Seeds of a resumed group whose runs the stop rule ended: not trained again."""
 
 
 def prepare(config: TrainConfig, seeds: Sequence[int], run_dirs: Sequence[Path],
@@ -360,11 +377,23 @@ def prepare(config: TrainConfig, seeds: Sequence[int], run_dirs: Sequence[Path],
     can be built (its MJCF, where `env` does not replace it)."""
     seeds, run_dirs = [int(s) for s in seeds], [Path(d) for d in run_dirs]
     check_devices(devices, len(seeds), config.num_envs)
+    mesh = sharding.make_mesh(devices)
+    if (config.stop_success is not None and len(seeds) > 1 and mesh is not None
+            and config.num_envs % mesh.size):  # a group that loses seeds splits its envs
+        raise UsageError(f"--stop-success in a group over {mesh.size} devices needs "
+                         f"--num-envs a multiple of {mesh.size} (the group loses seeds as "
+                         "they stop)")
     resume_step, sources = None, None
+    ended_by_rule: tuple[int, ...] = ()
     if resume:
         for s, run_dir in zip(seeds, run_dirs):
             checkpoint.check_resume(run_dir, dataclasses.replace(config, seed=s))
-        resume_step = checkpoint.common_step(run_dirs)
+        ended_by_rule = tuple(
+            s for s, d in zip(seeds, run_dirs) if ended(d) and is_target_stop(stopped(d))
+            and checkpoint.read_config(d).stop_success == config.stop_success
+            and checkpoint.read_config(d).stop_evals == config.stop_evals)
+        going = [d for s, d in zip(seeds, run_dirs) if s not in ended_by_rule]
+        resume_step = checkpoint.common_step(going) if going else None
     else:
         for run_dir in run_dirs:
             if checkpoint.latest_step(run_dir) is not None:
@@ -377,12 +406,31 @@ def prepare(config: TrainConfig, seeds: Sequence[int], run_dirs: Sequence[Path],
                 checkpoint.check_learner_source(run, config)
     if env is None and config.env.xml_path:  # a missing or malformed MJCF: one line, now
         scene.load_model(config.env.xml_path)
-    return Run(config, seeds, run_dirs, resume_step, sources)
+    return Run(config, seeds, run_dirs, resume_step, sources, ended_by_rule)
 
 
 def execute(run: Run, progress: bool = True, env: envs.UAVNavEnv | None = None,
             devices: int | None = None) -> list[dict]:
-    """Train a prepared run to its end; each seed's last eval row."""
+    """Train a prepared run to its end; each seed's last eval row (of a seed whose run had
+    ended, `Run.ended`, the last row of its log)."""
+    if not run.ended:
+        return _execute(run, progress, env, devices)
+    going = [k for k, s in enumerate(run.seeds) if s not in run.ended]
+    rows = dict(zip(going, _execute(dataclasses.replace(
+        run, seeds=[run.seeds[k] for k in going], run_dirs=[run.run_dirs[k] for k in going],
+        ended=()), progress, env, devices) if going else []))
+    return [rows[k] if k in rows else last_progress_row(d) for k, d in enumerate(run.run_dirs)]
+
+
+def _execute(run: Run, progress: bool, env: envs.UAVNavEnv | None,
+             devices: int | None) -> list[dict]:
+    """`execute` of the seeds that train.
+
+    With a schedule, each chunk runs in the compiled chunk of the stage that holds its first
+    step (a stage's env and noise; its fresh replay buffer at its first chunk). With
+    `stop_success`, a seed whose evaluation has held it `stop_evals` times in a row ends
+    there (the checkpoint of that step its last, `stopped` in its progress.csv) and leaves
+    the group's state; the others go on."""
     cfg, seeds, run_dirs, resume_step = run.config, run.seeds, run.run_dirs, run.resume_step
     resume = resume_step is not None
     configs = [dataclasses.replace(cfg, seed=s) for s in seeds]
@@ -393,12 +441,17 @@ def execute(run: Run, progress: bool = True, env: envs.UAVNavEnv | None = None,
             raise checkpoint.CheckpointError(f"run directory {run_dir} is unusable "
                                              f"({err.strerror})") from None
     trainer = shared_trainer(cfg, env, devices)
-    # The curriculum's first stage: chunks of the same state in envs of nearer targets (an
-    # episode under way when it ends keeps its target), evaluated as the rest.
-    stage = None if cfg.curriculum is None else shared_trainer(
-        cfg.curriculum, None if env is None else type(env)(cfg.curriculum.env), devices)
-    # (the first episodes' targets are the curriculum's; params, buffer and keys the same)
-    ts = (trainer if stage is None else stage).init(seeds)
+    stages = [shared_trainer(cfg.stage_config(i), None if env is None
+                             else type(env)(cfg.stage_config(i).env), devices)
+              for i in range(len(cfg.schedule))]
+
+    def trainer_at(step: int) -> Trainer:
+        """The trainer of the chunk starting at `step` (a stage's, or the config's)."""
+        i = cfg.stage_at(step)
+        return trainer if i is None else stages[i]
+
+    # (the first episodes' targets are those of the stage at step 0; params, keys the same)
+    ts = trainer_at(0).init(seeds)
     eval_keys = trainer.eval_keys(seeds)
     if run.sources:
         ts = sharding.place_state(trainer.mesh, _init_learners(run.sources, seeds, ts))
@@ -416,31 +469,38 @@ def execute(run: Run, progress: bool = True, env: envs.UAVNavEnv | None = None,
         checkpoint.write_config_json(run_dir, c)
         logs.append(RunLog(run_dir, resume_step=resume_step))
 
-    # (return, success) of each seed's latest episodes, for the moving averages.
+    # (return, success) of each seed's latest episodes, for the moving averages; its
+    # evaluations' success, for the stop rule.
     olds = [read_episodes(d) for d in run_dirs]
     episodes = [len(old["step"]) for old in olds]
     recent = [collections.deque(zip(old["return"], old["success"]), maxlen=WINDOW)
               for old in olds]
+    held = [progress_column(d, "eval_success")[1:] if resume else [] for d in run_dirs]
     last = [last_progress_row(d) if resume else {} for d in run_dirs]
     start = time.time() - last[0].get("wall_s", 0.0)  # wall clock goes on across resumes
+    done: dict[int, dict] = {}  # seeds that stopped: their last rows
+    live = list(range(len(seeds)))  # the seeds still in `ts`, by their index in `seeds`
 
-    def evaluate(step: int, extras: list[dict]) -> list[dict]:
+    def evaluate(step: int, extras: list[dict], final: bool) -> list[dict]:
         stats = sharding.fetch(trainer.evaluate(ts.params.actor, eval_keys))
         rows = []
-        for k, log in enumerate(logs):
-            ev = evaluation.summarise(seed_state(stats, k), trainer.env.dt,
+        for j, k in enumerate(live):
+            ev = evaluation.summarise(seed_state(stats, j), trainer.env.dt,
                                       trainer.env.num_targets)
+            if step > 0:  # the rule counts the evaluations of trained policies
+                held[k].append(ev["success"])
             row = {"step": step, "wall_s": round(time.time() - start, 1),
                    "episodes": episodes[k],
                    "train_return_ma": _mean([r for r, _ in recent[k]]),
                    "train_success_ma": _mean([s for _, s in recent[k]]),
-                   **{f"eval_{key}": v for key, v in ev.items()}, **extras[k]}
-            log.progress(row)
+                   **{f"eval_{key}": v for key, v in ev.items()}, **extras[j],
+                   "stopped": stop_reason(cfg, held[k], final)}
+            logs[k].progress(row)
             rows.append(row)
         return rows
 
     if not resume:  # the untrained policies; the learner columns start empty
-        last = evaluate(0, [dict.fromkeys(LEARNER_COLUMNS, float("nan"))] * len(seeds))
+        last = evaluate(0, [dict.fromkeys(LEARNER_COLUMNS, float("nan"))] * len(seeds), False)
     bar = tqdm(total=cfg.num_chunks * cfg.steps_per_chunk, initial=start_chunk *
                cfg.steps_per_chunk, unit="step", disable=not progress, dynamic_ncols=True)
     try:
@@ -450,48 +510,94 @@ def execute(run: Run, progress: bool = True, env: envs.UAVNavEnv | None = None,
             tic = time.time()
             first_step = chunk * cfg.steps_per_chunk
             step = first_step + cfg.steps_per_chunk
-            near = stage is not None and first_step < cfg.curriculum_steps
-            ts, out = (stage if near else trainer).chunk(ts)
+            i = cfg.stage_at(first_step)
+            if (i is not None and cfg.schedule[i].fresh_buffer and first_step > 0
+                    and cfg.stage_at(first_step - cfg.steps_per_chunk) != i):
+                ts = trainer.fresh_buffers(ts)  # the stage's first chunk
+            ts, out = trainer_at(first_step).chunk(ts)
             out = sharding.fetch(out)
-            bad = [s for s, ok in zip(seeds, out["finite"]) if not ok]
+            bad = [seeds[k] for k, ok in zip(live, out["finite"]) if not ok]
             if bad:
-                where = ", ".join(f"step {checkpoint.latest_step(d)} in {d}" for d in run_dirs)
+                where = ", ".join(f"step {checkpoint.latest_step(run_dirs[k])} in "
+                                  f"{run_dirs[k]}" for k in live)
                 raise NonFiniteError(
                     f"non-finite loss or parameters (seed {', '.join(map(str, bad))}) in the "
                     f"chunk ending at step {step}; nothing of it was saved (last checkpoint: "
                     f"{where})")
-            for k, log in enumerate(logs):
-                rows = _episode_rows(out, k, first_step, cfg.num_envs)
-                log.episodes(rows)
+            for j, k in enumerate(live):
+                rows = _episode_rows(out, j, first_step, cfg.num_envs)
+                logs[k].episodes(rows)
                 episodes[k] += len(rows)
                 recent[k].extend((r[1], r[2]) for r in rows)
             sps = cfg.steps_per_chunk / (time.time() - tic)  # per seed
             bar.update(cfg.steps_per_chunk)
-            bar.set_postfix(sps=f"{sps * len(seeds):,.0f}", episodes=sum(episodes),
-                            success=_spread([_mean([s for _, s in r]) for r in recent]),
+            bar.set_postfix(sps=f"{sps * len(live):,.0f}", episodes=sum(episodes),
+                            success=_spread([_mean([s for _, s in recent[k]]) for k in live]),
                             eval=_spread([row.get("eval_success", float("nan"))
                                           for row in last]))
-            if (chunk + 1) % cfg.chunks_per_eval == 0 or chunk + 1 == cfg.num_chunks:
-                extras = [{"steps_per_s": round(sps, 1), "updates": int(ts.updates[k]),
-                           "env_nonfinite": int(np.sum(out["nonfinite"][:, k])),
-                           **{key: float(out[key][k]) for key in LOSSES}}
-                          for k in range(len(seeds))]
+            final = chunk + 1 == cfg.num_chunks
+            if (chunk + 1) % cfg.chunks_per_eval == 0 or final:
+                extras = [{"steps_per_s": round(sps, 1), "updates": int(ts.updates[j]),
+                           "env_nonfinite": int(np.sum(out["nonfinite"][:, j])),
+                           **{key: float(out[key][j]) for key in LOSSES}}
+                          for j in range(len(live))]
                 SAVING.set()
                 try:
-                    last = evaluate(step, extras)
-                    for k, (c, run_dir) in enumerate(zip(configs, run_dirs)):
-                        state = seed_state(ts, k)
-                        checkpoint.save(run_dir, step, state, state.params.actor, c,
-                                        prune=False)
-                    for run_dir in run_dirs:  # every seed holds `step` now
-                        checkpoint.prune_buffers(run_dir, step)
+                    last = evaluate(step, extras, final)
+                    for j, k in enumerate(live):
+                        state = seed_state(ts, j)
+                        checkpoint.save(run_dirs[k], step, state, state.params.actor,
+                                        configs[k], prune=False)
+                    for k in live:  # every seed holds `step` now
+                        checkpoint.prune_buffers(run_dirs[k], step)
                 finally:
                     SAVING.clear()
+                stopping = [j for j, row in enumerate(last) if is_target_stop(row["stopped"])]
+                if stopping and not final:
+                    for j in stopping:
+                        done[live[j]] = last[j]
+                    keep = [j for j in range(len(live)) if j not in stopping]
+                    if not keep:
+                        break
+                    live = [live[j] for j in keep]
+                    last = [last[j] for j in keep]
+                    index = np.asarray(keep)
+                    ts = sharding.place_state(trainer.mesh,
+                                              jax.tree.map(lambda x: x[index], ts))
+                    eval_keys = eval_keys[index]
     finally:
         bar.close()
         for log in logs:
             log.close()
-    return last
+    rows = done | dict(zip(live, last))
+    return [rows[k] for k in range(len(seeds))]
+
+
+TARGET_STOP = "success held"
+
+
+def stop_reason(cfg: TrainConfig, successes: list[float], final: bool) -> str:
+    """Why a run ends at this evaluation ("" where it goes on): its success held
+    `stop_success` for the last `stop_evals` evaluations, or its total steps."""
+    k, target = cfg.stop_evals, cfg.stop_success
+    if target is not None and len(successes) >= k and min(successes[-k:]) >= target:
+        return f"{TARGET_STOP} {target:g} for {k} evaluations"
+    return "total steps" if final else ""
+
+
+def ended(run_dir: str | Path) -> bool:
+    """Whether a run has ended: its log's last row says why it stopped, and its latest
+    checkpoint is that row's step (a group killed between two seeds' checkpoints has logged
+    a step that some seeds do not hold)."""
+    reason = stopped(run_dir)
+    if not reason:
+        return False
+    return checkpoint.latest_step(run_dir) == int(last_progress_row(run_dir)["step"])
+
+
+def is_target_stop(reason: str) -> bool:
+    """Whether a progress row's `stopped` says that the stop rule ended the run."""
+    return isinstance(reason, str) and reason.startswith(TARGET_STOP)
 
 
 def learner_source_runs(init_from: str | Path, seeds: Sequence[int]) -> list[Path]:
@@ -502,15 +608,19 @@ def learner_source_runs(init_from: str | Path, seeds: Sequence[int]) -> list[Pat
 
 
 def _init_learners(sources: list[Path], seeds: list[int], ts: TrainingState) -> TrainingState:
-    """`ts` with every seed's params and optimiser states from its source's checkpoint: of a
-    group, the newest step that all its seeds hold (as `--resume` takes; a group killed
-    between two seeds' checkpoints has a seed one step ahead)."""
-    common = checkpoint.common_step(sources)  # None: restore_learner says what is missing
-    states = []
+    """`ts` with every seed's params and optimiser states from its source's checkpoint: of
+    a run that the stop rule ended, its last; of the others the newest step that all of
+    them hold (as `--resume` takes; a group killed between two seeds' checkpoints has a
+    seed one step ahead)."""
+    finished = [ended(run) and is_target_stop(stopped(run)) for run in sources]
+    going = [run for run, f in zip(sources, finished) if not f]
+    common = checkpoint.common_step(going) if going else None  # None: restore_learner says
+    states = []                                                 # what is missing
     for k, (seed, run) in enumerate(zip(seeds, sources)):
         state = seed_state(ts, k)
-        step, learner = checkpoint.restore_learner(run, {"params": state.params,
-                                                         "opt": state.opt}, step=common)
+        step, learner = checkpoint.restore_learner(
+            run, {"params": state.params, "opt": state.opt},
+            step=None if finished[k] else common)
         print(f"note: seed {seed} starts from the learner of {run} at step {step}",
               file=sys.stderr)
         states.append(state.replace(**learner))

@@ -34,6 +34,10 @@ APPROACHES = {
     "3DNDRL-D": {"algo": "ddpg", "net": "mlp"},
     "3DNDRL-S": {"algo": "sac", "net": "mlp"},
 }
+# Named presets on top of an approach's (train.py --preset NAME; approach_config's
+# preset_name): "paper" keeps only the approach's algorithm and network, the paper's
+# hyper-parameters (the field defaults).
+PRESETS: dict[str, dict[str, Any]] = {"paper": {}}
 # The paper's training sweep (`train.py --paper`): transitions per approach and scenario,
 # navigation task, wind on (docs/design.md, "The paper's sweep").
 PAPER_BUDGETS = {
@@ -45,8 +49,45 @@ PAPER_BUDGETS = {
 # Fields of earlier uavjax versions, and the value at which a run of theirs trained as this
 # version does (from_json drops them there and refuses a run that used them otherwise).
 REMOVED_FIELDS = {"her_ratio": 0.0, "her_horizon": None, "expl_noise_corr": 0.0,
-                  "critic_layer_norm": False}
+                  "critic_layer_norm": False, "curriculum_steps": 0,
+                  "curriculum_xy_range": None}
 _f = option  # short, for the many fields below
+
+
+@dataclasses.dataclass(frozen=True)
+class Stage:
+    """A stage of a training schedule (`TrainConfig.schedule`): from `start` transitions on
+    (to the next stage's start, the last to the run's end), training runs with these changes;
+    a field left unset keeps the config's own value. Evaluations fly the config's env."""
+
+    start: int = _f(0, "transitions at which the stage begins")
+    target_xy_range: float | None = _f(None, "the env's target_xy_range in this stage")
+    blocked_targets: float | None = _f(None, "the env's blocked_targets in this stage")
+    expl_noise_max: float | None = _f(None, "td3/ddpg: expl_noise_max in this stage")
+    fresh_buffer: bool = _f(False, "start the stage with an empty replay buffer")
+    warmup: int = _f(0, "transitions of uniform random actions from the stage's start on, "
+                     "before learning goes on")
+
+    def __post_init__(self):
+        for name in ("start", "warmup"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                raise UsageError(f"a stage's {name} must be a non-negative integer, got "
+                                 f"{value!r}")
+
+
+# Named schedules (train.py --schedule NAME); a run's config.json holds the stages themselves.
+SCHEDULES: dict[str, tuple[Stage, ...]] = {
+    "none": (),
+    # Targets within 2 m in x and y first, with FastTD3's mixed noise; then the task with half
+    # its targets behind an obstacle, from an empty buffer refilled by random actions.
+    "near-then-blocked": (Stage(0, target_xy_range=2.0, expl_noise_max=0.4),
+                          Stage(134_400, blocked_targets=0.5, fresh_buffer=True,
+                                warmup=10_000)),
+    # The same without starting the second stage afresh.
+    "near-then-blocked-kept": (Stage(0, target_xy_range=2.0, expl_noise_max=0.4),
+                               Stage(134_400, blocked_targets=0.5)),
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,13 +107,11 @@ class TrainConfig:
                      "bootstraps (1: the one-step target of TD3, SAC and DDPG)")
 
     env: EnvConfig = _f(EnvConfig(), "the environment trained in")
-    curriculum_steps: int = _f(0, "a curriculum of target distance: the first this many "
-                               "transitions are trained with the navigation targets drawn "
-                               "within --curriculum-xy-range (x and y) instead of "
-                               "--target-xy-range, the rest with the env as given (the "
-                               "evaluation always flies the env as given); 0: none")
-    curriculum_xy_range: float = _f(2.0, "curriculum: the x-y target range (m) of its first "
-                                    "--curriculum-steps transitions")
+    schedule: tuple[Stage, ...] = _f((), "a schedule of the training task: stages that "
+                                     "change the env's targets, the exploration and the "
+                                     "replay buffer from given transitions on (uavjax.agents."
+                                     "config.SCHEDULES); the evaluations fly the env as "
+                                     "given", names=SCHEDULES)
 
     # Sizes.
     seed: int = _f(0, "seed of everything (same seed, same numbers on one CPU)")
@@ -126,6 +165,11 @@ class TrainConfig:
     # Evaluation and logging.
     eval_every: int = _f(100_000, "transitions between evaluations, logs and checkpoints")
     eval_episodes: int = _f(64, "deterministic evaluation episodes (a fixed seeded set)")
+    stop_success: float | None = _f(None, "end each seed's run once its periodic evaluation "
+                                    "has reached this success --stop-evals times in a row "
+                                    "(its checkpoint of that step is its last; a group's "
+                                    "other seeds go on); unset: train to --total-steps")
+    stop_evals: int = _f(2, "evaluations in a row at --stop-success that end a run")
     keep_checkpoints: bool = _f(False, "keep every checkpoint, not only the last two (all "
                                 "but the latest without the replay buffer): to choose one "
                                 "later on a validation set (eval.py --choose, then --step)")
@@ -144,14 +188,27 @@ class TrainConfig:
         the n-step targets."""
         return self.burn_in + self.seq_len + self.n_step - 1
 
-    @property
-    def curriculum(self) -> "TrainConfig | None":
-        """The config of the curriculum's first stage (its env's targets within
-        `curriculum_xy_range`), or None without a curriculum."""
-        if not self.curriculum_steps:
-            return None
-        env = dataclasses.replace(self.env, target_xy_range=self.curriculum_xy_range)
-        return dataclasses.replace(self, env=env, curriculum_steps=0)
+    def stage_at(self, step: int) -> int | None:
+        """The index of the schedule's stage that the chunk starting at transition `step`
+        trains in (None before the first stage, and without a schedule)."""
+        started = [i for i, stage in enumerate(self.schedule) if stage.start <= step]
+        return started[-1] if started else None
+
+    def stage_config(self, index: int | None) -> "TrainConfig":
+        """The config that the chunks of stage `index` train with: the stage's changes to
+        the env and the exploration, and learning from the end of its warm-up (the config
+        itself, without its schedule, for None)."""
+        if index is None:
+            return dataclasses.replace(self, schedule=())
+        stage = self.schedule[index]
+        env = {name: getattr(stage, name) for name in ("target_xy_range", "blocked_targets")
+               if getattr(stage, name) is not None}
+        fields = {"env": dataclasses.replace(self.env, **env), "schedule": ()}
+        if stage.expl_noise_max is not None:
+            fields["expl_noise_max"] = stage.expl_noise_max
+        if stage.warmup:
+            fields["learning_starts"] = max(self.learning_starts, stage.start + stage.warmup)
+        return dataclasses.replace(self, **fields)
 
     @property
     def steps_per_chunk(self) -> int:
@@ -174,16 +231,16 @@ class TrainConfig:
             raise UsageError(f"env must be an EnvConfig, got {type(self.env).__name__}")
         positive = ("total_steps", "num_envs", "chunk_steps", "batch_size", "buffer_size",
                     "policy_delay", "lstm_size", "mlp_hidden", "eval_every", "eval_episodes",
-                    "seq_len", "n_step")
+                    "seq_len", "n_step", "stop_evals")
         for name in positive:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
                 raise UsageError(f"{name} must be a positive integer, got {value!r}")
-        for name in ("updates_per_step", "learning_starts", "burn_in", "curriculum_steps"):
+        for name in ("updates_per_step", "learning_starts", "burn_in"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 0:
                 raise UsageError(f"{name} must be a non-negative integer, got {value!r}")
-        for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "curriculum_xy_range"):
+        for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha"):
             if not getattr(self, name) > 0:
                 raise UsageError(f"{name} must be positive, got {getattr(self, name)!r}")
         if not 0 <= self.gamma < 1:
@@ -196,6 +253,8 @@ class TrainConfig:
         if self.expl_noise_max is not None and not self.expl_noise_max >= self.expl_noise:
             raise UsageError(f"expl_noise_max ({self.expl_noise_max!r}) must be at least "
                              f"expl_noise ({self.expl_noise!r})")
+        if self.stop_success is not None and not 0 < self.stop_success <= 1:
+            raise UsageError(f"stop_success must be in (0, 1], got {self.stop_success!r}")
         if self.preact_bound is not None and not self.preact_bound > 0:
             raise UsageError(f"preact_bound must be positive, got {self.preact_bound!r}")
         if self.matmul_dtype not in MATMUL_DTYPES:
@@ -212,6 +271,18 @@ class TrainConfig:
         if self.buffer_size // self.num_envs < self.sample_length + 1:
             raise UsageError(f"buffer_size ({self.buffer_size}) holds fewer than "
                              f"{self.sample_length + 1} steps per env at {self.num_envs} envs")
+        if not isinstance(self.schedule, tuple) or not all(
+                isinstance(stage, Stage) for stage in self.schedule):
+            raise UsageError("schedule must be a tuple of Stage")
+        starts = [stage.start for stage in self.schedule]
+        if starts != sorted(set(starts)):
+            raise UsageError(f"a schedule's stages must start at increasing steps, got "
+                             f"{starts}")
+        for i in range(len(self.schedule)):  # each stage's env and noise valid
+            stage = self.stage_config(i)
+            if stage.expl_noise_max is not None and stage.expl_noise_max < stage.expl_noise:
+                raise UsageError(f"stage {i}: expl_noise_max ({stage.expl_noise_max}) must "
+                                 f"be at least expl_noise ({stage.expl_noise})")
 
     def to_json(self) -> dict:
         return to_dict(self)
@@ -239,12 +310,16 @@ class TrainConfig:
         return from_dict(TrainConfig, data)
 
 
-def preset(approach: str | None = None, algo: str | None = None,
-           net: str | None = None) -> tuple[str | None, dict]:
+def preset(approach: str | None = None, algo: str | None = None, net: str | None = None,
+           name: str | None = None) -> tuple[str | None, dict]:
     """(paper name or None, the preset's fields): of `approach`, or else of the approach of
-    (`algo`, `net`) (net default: DEFAULT_NET), on top of the net's NET_PRESETS. A pair
+    (`algo`, `net`) (net default: DEFAULT_NET), on top of the net's NET_PRESETS; with a
+    named preset `name` (PRESETS) on top of that, where "paper" keeps only the approach's
+    algorithm and network (the paper's hyper-parameters: the field defaults). A pair
     without a paper approach (td3 with an mlp, say) gets only its algo, net and
     NET_PRESETS."""
+    if name is not None and name not in PRESETS:
+        raise UsageError(f"unknown preset {name!r}: choose one of {', '.join(PRESETS)}")
     if approach is not None:
         if approach not in APPROACHES:
             raise UsageError(f"unknown approach {approach!r}: choose one of "
@@ -255,20 +330,25 @@ def preset(approach: str | None = None, algo: str | None = None,
         if algo not in ALGOS:
             raise UsageError(f"unknown algorithm {algo!r}: choose one of {ALGOS}")
         net = net or DEFAULT_NET[algo]
-        approach = next((name for name, p in APPROACHES.items()
+        approach = next((a for a, p in APPROACHES.items()
                          if (p["algo"], p["net"]) == (algo, net)), None)
         fields = APPROACHES[approach] if approach else {"algo": algo, "net": net}
     if fields["net"] not in NETS:
         raise UsageError(f"unknown network {fields['net']!r}: choose one of {NETS}")
+    if name == "paper":
+        fields = {"algo": fields["algo"], "net": fields["net"]}
+    elif name is not None:
+        fields = fields | PRESETS[name]
     return approach, NET_PRESETS[fields["net"]] | fields
 
 
-def approach_config(approach: str | None = None, /, **fields) -> TrainConfig:
+def approach_config(approach: str | None = None, /, preset_name: str | None = None,
+                    **fields) -> TrainConfig:
     """The config of a paper approach (`APPROACHES`), or of the approach that `fields`'
-    algo and net name: its preset, with `fields` on top (`env` an EnvConfig or a dict of
-    its fields; seq_len 1 without a burn_in: no burn-in). Where `approach` is given, `algo`
-    and `net` must agree with it."""
-    _, values = preset(approach, fields.get("algo"), fields.get("net"))
+    algo and net name: its preset (with the named preset `preset_name` on top, PRESETS),
+    with `fields` on top (`env` an EnvConfig or a dict of its fields; seq_len 1 without a
+    burn_in: no burn-in). Where `approach` is given, `algo` and `net` must agree with it."""
+    _, values = preset(approach, fields.get("algo"), fields.get("net"), preset_name)
     if fields.get("seq_len") == 1 and "burn_in" not in fields:  # the memoryless LSTM
         values["burn_in"] = 0
     for name in ("algo", "net"):
@@ -279,14 +359,17 @@ def approach_config(approach: str | None = None, /, **fields) -> TrainConfig:
 
 
 def preset_values() -> dict[str, dict[str, Any]]:
-    """{field: {approach: value}} of the fields that a preset sets to other than the
-    field's default (for --help and docs/options.md)."""
+    """{field: {preset: value}} of the fields that an approach's preset, or a named preset
+    on top of 3DDC-D's, sets to other than the field's default (for --help and
+    docs/options.md)."""
     defaults = TrainConfig()
     out: dict[str, dict[str, Any]] = {}
-    for approach in APPROACHES:
-        for name, value in preset(approach)[1].items():
-            if name not in ("algo", "net") and value != getattr(defaults, name):
-                out.setdefault(name, {})[approach] = value
+    names = [(a, a, None) for a in APPROACHES] + [
+        (f"--preset {n}", "3DDC-D", n) for n, p in PRESETS.items() if p]
+    for label, approach, name in names:
+        for field, value in preset(approach, name=name)[1].items():
+            if field not in ("algo", "net") and value != getattr(defaults, field):
+                out.setdefault(field, {})[label] = value
     return out
 
 

@@ -63,6 +63,9 @@ class EnvConfig:
     max_altitude: float = option(4.8, "collision above this altitude (m)")
     arrival_reward: float = option(100.0, "reward at an arrival")
     collision_reward: float = option(-10.0, "reward at a collision")
+    progress_reward: float = option(0.0, "shaping: reward per metre that a control step "
+                                    "closes the 3-D distance to its target (negative when "
+                                    "it opens it); 0: the paper's sparse reward")
 
     # Start and targets.
     start: tuple[float, float, float] = option((0.0, 0.0, 2.5), "start position (m)")

@@ -193,6 +193,9 @@ class UAVNavEnv(brax_base.Env):
         }
         info.update(target=target, waypoint=jnp.zeros((), jnp.int32), wind=w,
                     prev_action=prev_action, rng=rng)
+        if cfg.progress_reward:
+            info["target_distance"] = jnp.linalg.norm(target - start)
+            metrics["reward/progress"] = zero
         return State(data, obs, zero, zero, metrics, info)
 
     def _sample_start(self, rng: jax.Array, layout=None) -> tuple[jnp.ndarray, jnp.ndarray]:
@@ -333,19 +336,25 @@ class UAVNavEnv(brax_base.Env):
         f32 = lambda x: jnp.asarray(x).astype(jnp.float32)  # noqa: E731
         r_arrival = f32(jnp.where(arrived, cfg.arrival_reward, 0.0))
         r_collision = f32(jnp.where(collided, cfg.collision_reward, 0.0))
+        shaping = {}
+        if cfg.progress_reward:  # the distance to the step's target it closed
+            r_progress = f32(cfg.progress_reward * (info["target_distance"] - dist))
+            shaping = {"reward/progress": r_progress}
+            info = {**info, "target_distance": jnp.linalg.norm(target - pos)}
         obs = self._observe(data, ranges, target, cmd)
         nonfinite = ~jnp.all(jnp.isfinite(obs))
         obs = jnp.where(nonfinite, 0.0, obs)  # reported in metrics, ends the episode
         done = collided | completed | nonfinite
         metrics = {
             **state.metrics,  # wrappers may keep entries of their own here
-            "reward/arrival": r_arrival, "reward/collision": r_collision,
+            "reward/arrival": r_arrival, "reward/collision": r_collision, **shaping,
             "success": f32(completed), "collision": f32(collided), "arrivals": f32(arrived),
             "distance": dist, "nonfinite": f32(nonfinite),
         }
         info = {**info, "target": target, "waypoint": waypoint, "wind": air,
                 "prev_action": cmd, "rng": rng}
-        return state.replace(pipeline_state=data, obs=obs, reward=r_arrival + r_collision,
+        reward = r_arrival + r_collision + sum(shaping.values())
+        return state.replace(pipeline_state=data, obs=obs, reward=reward,
                              done=f32(done), metrics=metrics, info=info)
 
     def _observe(self, data, ranges, target, prev_action) -> jnp.ndarray:
