@@ -38,7 +38,8 @@ def _parser() -> tuple[cli.Parser, list[str]]:
     parser.add_argument("--preset", choices=list(PRESETS),
                         help="a named preset on top of the approach's: paper = the paper's "
                              "hyper-parameters (the defaults listed below, without the "
-                             "approach's own values)")
+                             "approach's own values); small = the approach's with 64-wide "
+                             "MLP layers (a quick demo)")
     parser.add_argument("--run-dir", default=None, type=Path,
                         help="where logs and checkpoints go (default runs/<algo>-<net>-...)")
     parser.add_argument("--resume", default=None, metavar="RUN_DIR", type=Path,

@@ -24,7 +24,7 @@ ARENA = 4.9
 # tests that train it share one compiled trainer).
 SIZES = dict(total_steps=4 * 16 * 8, num_envs=8, chunk_steps=16, updates_per_step=1,
              batch_size=32, buffer_size=2048, learning_starts=64, eval_every=2 * 16 * 8,
-             eval_episodes=8, mlp_hidden=32, env=CONFIG)
+             eval_episodes=8, mlp_hidden=32, stop_success=None, schedule=(), env=CONFIG)
 
 
 def tiny(**fields) -> TrainConfig:

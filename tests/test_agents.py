@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 import uavjax.envs as envs
-from uavjax.agents.config import APPROACHES, TrainConfig, approach_config, preset_values
+from uavjax.agents.config import (APPROACHES, SCHEDULES, TrainConfig, approach_config,
+                                  preset_values)
 from uavjax.agents.learner import make_agent, nstep_targets
 from uavjax.agents.replay import Transition, make_buffer, unroll
 from benchmarks.bench import xla_flops
@@ -406,7 +407,7 @@ def test_config_defaults_follow_the_paper():
 
 @pytest.mark.parametrize("algo, net, approach, tau, critic_lr", [
     ("sac", "lstm", "3DDC-S", 0.02, 1e-3), ("sac", "mlp", "3DNDRL-S", 0.005, 3e-4),
-    ("td3", "lstm", "3DDC-D", 0.005, 3e-4), ("td3", "mlp", None, 0.005, 3e-4),
+    ("td3", "lstm", "3DDC-D", 0.02, 1e-3), ("td3", "mlp", None, 0.005, 3e-4),
     ("ddpg", "mlp", "3DNDRL-D", 0.005, 3e-4), ("ddpg", "lstm", None, 0.005, 3e-4),
 ])
 def test_each_approach_is_its_preset(algo, net, approach, tau, critic_lr):
@@ -434,8 +435,13 @@ def test_each_approach_is_its_preset(algo, net, approach, tau, critic_lr):
 def test_preset_values_list_what_each_preset_changes():
     """--help and docs/options.md show each preset's own values beside the defaults."""
     mlp = {"3DNDRL-D": 1, "3DNDRL-S": 1}
-    assert preset_values() == {"seq_len": mlp, "burn_in": dict.fromkeys(mlp, 0),
-                               "tau": {"3DDC-S": 0.02}, "critic_lr": {"3DDC-S": 1e-3}}
+    lstm = dict.fromkeys(("3DDC-D", "3DDC-S"))
+    assert preset_values() == {
+        "seq_len": mlp, "burn_in": dict.fromkeys(mlp, 0), "tau": dict.fromkeys(lstm, 0.02),
+        "critic_lr": dict.fromkeys(lstm, 1e-3), "preact_bound": {"3DDC-D": 2.0},
+        "schedule": {"3DDC-D": SCHEDULES["near-first"]}, "mlp_hidden": {"--preset small": 64}}
+    small = approach_config("3DDC-S", preset_name="small")
+    assert small == approach_config("3DDC-S", mlp_hidden=64)
     assert set(APPROACHES) == {"3DDC-D", "3DDC-S", "3DNDRL-D", "3DNDRL-S"}
     with pytest.raises(ValueError, match="unknown approach 'PPO'"):
         approach_config("PPO")

@@ -178,7 +178,9 @@ def test_every_config_field_is_an_option_with_its_help_and_default(capsys):
     for snippet in ("--updates-per-step UPDATES_PER_STEP", "(default 500,000)",
                     "--wind-sigma WIND_SIGMA", "--no-wind", "--target-z-range X X",
                     "(default 0.5 4.0)", "0.7 times the top speed",
-                    "(default 0.005; 3DDC-S 0.02)", "(default 0.0003; 3DDC-S 0.001)"):
+                    "(default 0.005; 3DDC-D 0.02; 3DDC-S 0.02)",
+                    "(default 0.0003; 3DDC-D 0.001; 3DDC-S 0.001)",
+                    "(default none; 3DDC-D near-first)"):
         assert snippet in text, snippet
     args = parser.parse_args(["--no-wind", "--scenario", "1", "--batch-size", "64",
                               "--start", "1", "2", "3"])

@@ -86,6 +86,27 @@ def test_wilson_intervals_by_hand_and_where_rounding_would_cross_the_rate(tmp_pa
     assert plot.plot_obstacle_success([r], tmp_path / "o.png").stat().st_size > 0
 
 
+@pytest.mark.parametrize("stack", [True, False])
+def test_the_seeds_of_an_approach_fly_together_as_each_alone(tmp_path, stack):
+    """evaluate_all flies policies of one kind (three seeds' actors) with one program, in
+    one call when stacked: each policy's trials are those it flies alone (in the same
+    mode: a vmapped program rounds otherwise than the unbatched one), returned in the
+    entries' order, and a policy of another kind (other widths) between them apart."""
+    runs = [fake_run(tmp_path / f"s{k}", env=STUB, key=k, seed=k) for k in range(3)]
+    runs.insert(1, fake_run(tmp_path / "wide", env=STUB, key=5, seed=5, mlp_hidden=48))
+    entries = [(load_policy(r), r) for r in runs]
+    env = StubEnv()
+    together = protocol.evaluate_all(env, 8, 0, entries, stack)
+    assert [r.train_seed for r in together] == [0, 5, 1, 2]
+    for r, (policy, run) in zip(together, entries):
+        alone = protocol.evaluate_all(env, 8, 0, [(policy, run)], stack)[0]
+        assert r.run_dir == str(run)
+        assert protocol.finite(r.metrics) == protocol.finite(alone.metrics)
+        for x, y in zip(jax.tree.leaves(r.stats), jax.tree.leaves(alone.stats)):
+            np.testing.assert_array_equal(x, y)
+    assert not np.array_equal(together[0].stats.path, together[2].stats.path)
+
+
 def test_protocol_metrics_files_and_figure_agree_trial_by_trial(tmp_path):
     run = fake_run(tmp_path / "run", env=STUB)
     policy = load_policy(run)
@@ -407,11 +428,11 @@ def test_evaluations_fly_the_papers_collision_range_whatever_the_run_trained_wit
     run = fake_run(tmp_path / "run", env={"collision_range": 0.6, "scenario": "random"})
     flown = []
 
-    def record(env, trials, seed, policy=None, run_dir=None):
+    def record(env, *args):
         flown.append(env.config.collision_range)
         raise SystemExit(0)  # the env is what is checked, not the rollout
 
-    monkeypatch.setattr(protocol, "evaluate", record)
+    monkeypatch.setattr(protocol, "evaluate_all", record)
     with pytest.raises(SystemExit):
         eval_py.main(["--run-dir", str(run), "--out", str(tmp_path / "out"), *mode]
                      + ([] if mode else ["--scenario", "2"]))

@@ -213,12 +213,12 @@ def test_the_stop_rule_ends_a_seed_while_the_group_goes_on(tmp_path, capsys):
             assert got == plain[:stop + 1]
             assert checkpoint.latest_step(run) == 128 * stop
             assert rows(run / "progress.csv")[-1]["stopped"] == \
-                f"success held {target:g} for 1 evaluations"
+                f"success held {target:g} for 1 evaluation"
         else:  # to the end
             assert checkpoint.latest_step(run) == easy.total_steps
             assert rows(run / "progress.csv")[-1]["stopped"] in ("total steps",
                                                                  f"success held {target:g} "
-                                                                 "for 1 evaluations")
+                                                                 "for 1 evaluation")
     assert checkpoint.latest_step(training.seed_dir(tmp_path / "rule", first)) < \
         easy.total_steps
     # Resumed longer, only the seeds that went on train; the stopped one stays as it was.

@@ -93,7 +93,7 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type,
     for f in dataclasses.fields(cls):
         if (only is not None and f.name not in only) or not f.metadata.get("cli", True):
             continue
-        hint, _ = base_type(hints[f.name])
+        hint, optional = base_type(hints[f.name])
         if dataclasses.is_dataclass(hint):
             nested = add_config_arguments(parser, hint, title=f"{hint.__name__} options "
                                           f"({f.name})")
@@ -122,6 +122,8 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type,
             kw.update(choices=choices, type=_choice(choices))
         else:
             kw["type"] = {int: integer, float: finite_float}.get(hint, str)
+            if optional and hint in (int, float):  # "none" sets it to None
+                kw["type"] = _or_none(kw["type"])
         if default is not None:
             shown = [f"default {_shown(default)}"] + [
                 f"{name} {_shown(v)}" for name, v in (presets or {}).get(f.name, {}).items()]
@@ -129,6 +131,19 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type,
         group.add_argument(flag(f.name), help=help_text, **kw)
         added.append(f.name)
     return added
+
+
+# What an optional number's option parses "none" to (given_options makes it None).
+_NONE = object()
+
+
+def _or_none(parse):
+    """`parse`, or _NONE for "none"."""
+    def parse_or_none(text: str):
+        return _NONE if text.lower() == "none" else parse(text)
+
+    parse_or_none.__name__ = parse.__name__  # argparse names the type in its errors
+    return parse_or_none
 
 
 def _named(named: dict[str, Any]):
@@ -166,7 +181,9 @@ def given_options(args: argparse.Namespace, names: list[str]) -> dict[str, Any]:
     out = {}
     for name in names:
         value = getattr(args, name.split(".")[-1], None)
-        if value is not None:
+        if value is _NONE:
+            out[name] = None
+        elif value is not None:
             out[name] = tuple(value) if isinstance(value, list) else value
     return out
 

@@ -232,8 +232,8 @@ def held_out(run_dirs: list[Path], env_fields: dict, opts: Options,
     entries = [(None, None)] + [(load(r, step), r) for runs in groups.values()
                                 for r in runs.values()]
     results, stems = [], set()
-    for policy, run_dir in entries:
-        r = protocol.evaluate(env, opts.trials, opts.seed, policy, run_dir)
+    for (_, run_dir), r in zip(entries, protocol.evaluate_all(env, opts.trials, opts.seed,
+                                                              entries)):
         m = r.metrics
         name = r.approach + ("" if run_dir is None else f" ({run_dir})")
         print(f"{name}: success {100 * m['success']:.0f} %, {m['n_collision']} collisions, "
@@ -360,38 +360,43 @@ def paper(run_dirs: list[Path], runs_root: Path | None, env_fields: dict, opts: 
                 print(f"{approach:9s} scenario {scenario}: {d} (checkpoint step {p.step})")
     results: dict[tuple[int, str, str], protocol.Cell | None] = {}
     written: set[Path] = set()
-    for task in tasks:
-        for scenario in scenarios:
-            env = make_env(env_fields | {"scenario": scenario, "task": task})
-            panels = []
-            for approach in protocol.ORDER:
-                key = (approach, scenario)
-                if approach != protocol.BUG2 and key not in policies:
-                    print(f"scenario {scenario} {task:8s} {approach:9s}: no run found, skipped")
-                    results[(scenario, task, approach)] = None
-                    continue
-                pairs = (zip(policies[key], runs[key]) if approach != protocol.BUG2
-                         else [(None, None)])
-                cell = protocol.Cell([protocol.evaluate(env, opts.trials, opts.seed, p, d)
-                                      for p, d in pairs])
-                results[(scenario, task, approach)] = cell
-                for r in cell.results:
-                    m = r.metrics
-                    seed = "" if r.train_seed is None else f" seed {r.train_seed}"
-                    print(f"scenario {scenario} {task:8s} {approach:9s}{seed}: success "
-                          f"{100 * m['success']:3.0f} %, waypoints {m['waypoint_pct']:5.1f} %, "
-                          f"time {m['time_all']:6.1f} s, {m['n_collision']} collisions, "
-                          f"{m['n_timeout']} time-outs ({r.wall_s} s)", flush=True)
-                    name = f"{approach}-s{scenario}-{task}" + (
-                        "" if r.train_seed is None else f"-seed{r.train_seed}")
-                    written.add(protocol.write_trials(r, out / "trials" / f"{name}.csv", env.dt))
-                r = cell.first
-                seed = "" if r.train_seed is None else f" (seed {r.train_seed})"
-                panels.append((f"{approach}{seed}: {100 * r.metrics['success']:.0f} % success",
-                               r.stats))
-            if panels and opts.figure:
-                written.add(plot.plot_trajectories(
-                    panels, env.config, out / f"trajectories-s{scenario}-{task}.png"))
+    settings = {(task, scenario): make_env(env_fields | {"scenario": scenario, "task": task})
+                for task in tasks for scenario in scenarios}
+    entries = {(approach, scenario): list(zip(policies[(approach, scenario)],
+                                              runs[(approach, scenario)]))
+               for approach, scenario in policies}
+    entries |= {(protocol.BUG2, scenario): [(None, None)] for scenario in scenarios}
+    protocol.compile_ahead([(env, opts.trials, entries[(approach, scenario)])
+                            for (_, scenario), env in settings.items()
+                            for approach in protocol.ORDER if (approach, scenario) in entries])
+    for (task, scenario), env in settings.items():
+        panels = []
+        for approach in protocol.ORDER:
+            key = (approach, scenario)
+            if key not in entries:
+                print(f"scenario {scenario} {task:8s} {approach:9s}: no run found, skipped")
+                results[(scenario, task, approach)] = None
+                continue
+            cell = protocol.Cell(protocol.evaluate_all(env, opts.trials, opts.seed,
+                                                       entries[key]))
+            results[(scenario, task, approach)] = cell
+            for r in cell.results:
+                m = r.metrics
+                seed = "" if r.train_seed is None else f" seed {r.train_seed}"
+                print(f"scenario {scenario} {task:8s} {approach:9s}{seed}: success "
+                      f"{100 * m['success']:3.0f} %, waypoints {m['waypoint_pct']:5.1f} %, "
+                      f"time {m['time_all']:6.1f} s, {m['n_collision']} collisions, "
+                      f"{m['n_timeout']} time-outs ({r.wall_s} s)", flush=True)
+                name = f"{approach}-s{scenario}-{task}" + (
+                    "" if r.train_seed is None else f"-seed{r.train_seed}")
+                written.add(protocol.write_trials(r, out / "trials" / f"{name}.csv", env.dt))
+            r = cell.first
+            seed = "" if r.train_seed is None else f" (seed {r.train_seed})"
+            panels.append((f"{approach}{seed}: {100 * r.metrics['success']:.0f} % success",
+                           r.stats))
+        if panels and opts.figure:
+            written.add(plot.plot_trajectories(
+                panels, env.config, out / f"trajectories-s{scenario}-{task}.png"))
     cells = [c for c in results.values() if c is not None]
     protocol.write_json([r for c in cells for r in c.results], out / "results.json", cells)
     tables = report.markdown_tables(results)

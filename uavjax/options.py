@@ -22,7 +22,7 @@ def _shown(value) -> str:
     if isinstance(value, tuple):
         return " ".join(map(str, value))
     if value is None:
-        return "unset"
+        return "none"
     return str(value)
 
 
@@ -45,10 +45,16 @@ def _table(cls: type, presets: dict) -> list[str]:
     return lines
 
 
+def _field_shown(name: str, value) -> str:
+    """A TrainConfig field's value as an option takes it (a named value by its name)."""
+    named = TrainConfig.__dataclass_fields__[name].metadata.get("names")
+    return name_of(named, value) if named else _shown(value)
+
+
 def markdown() -> str:
     """The text of docs/options.md."""
     approaches = ", ".join(
-        f"`{name}` ({', '.join(f'{k} {v}' for k, v in fields.items())})"
+        f"`{name}` ({', '.join(f'{k} {_field_shown(k, v)}' for k, v in fields.items())})"
         for name, fields in APPROACHES.items())
     nets = ", ".join(f"{net}: {', '.join(f'{k} {v}' for k, v in fields.items())}"
                      for net, fields in NET_PRESETS.items())

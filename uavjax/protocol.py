@@ -9,6 +9,7 @@ this module.
 
 from __future__ import annotations
 
+import concurrent.futures
 import csv
 import dataclasses
 import functools
@@ -137,22 +138,88 @@ def evaluate(env, trials: int, seed: int, policy: Policy | None = None,
              run_dir: str | Path | None = None) -> Result:
     """All `trials` of one approach (a trained `policy`, or BUG2 when None) in one jitted
     rollout; paths recorded for the figures."""
+    return evaluate_all(env, trials, seed, [(policy, run_dir)])[0]
+
+
+def evaluate_all(env, trials: int, seed: int,
+                 entries: list[tuple[Policy | None, str | Path | None]],
+                 stack: bool | None = None) -> list[Result]:
+    """`evaluate` of each (policy, run_dir) of `entries` (None: BUG2), in their order, on
+    the same trials, the policies of one kind (Policy.signature: the seeds or checkpoints
+    of one approach) with one compiled program. With `stack` (default: on an accelerator,
+    where a batch of more episodes costs little more) they fly in one call, their params
+    stacked and the rollout vmapped over them; otherwise one after another. Either way each
+    policy's trials are those it flies alone."""
+    for policy, run_dir in entries:
+        if policy is not None:
+            check_policy(policy, env, run_dir)
+    results: dict[int, Result] = {}
+    for key, members, args in _calls(env, trials, seed, entries, stack):
+        tic = time.time()
+        stats = jax.device_get(_compiled(key, env, entries[members[0]][0], args)(*args))
+        wall = round((time.time() - tic) / len(members), 1)
+        for k, i in enumerate(members):
+            s = stats if key[3] is None else jax.tree.map(lambda x, k=k: x[k], stats)
+            results[i] = _result(env, trials, seed, *entries[i], s, wall)
+    return [results[i] for i in range(len(entries))]
+
+
+def compile_ahead(jobs: list[tuple[Any, int, list[tuple[Policy | None, Any]]]],
+                  stack: bool | None = None) -> None:
+    """Start compiling, one after another in a background thread, the programs that
+    `evaluate_all(env, trials, seed, entries)` of each (env, trials, entries) of `jobs`
+    will run, so that each compiles while the evaluations before it fly (XLA compiles
+    with Python's lock released). `evaluate_all` waits for a program still compiling."""
+    global _POOL
+    _POOL = _POOL or concurrent.futures.ThreadPoolExecutor(1, "uavjax-compile")
+    for env, trials, entries in jobs:
+        for key, members, args in _calls(env, trials, 0, entries, stack):
+            if key not in _ROLLOUTS and key not in _AHEAD:
+                policy = entries[members[0]][0]
+                _AHEAD[key] = _POOL.submit(_compile, env, trials, policy, key[3], args)
+
+
+def _calls(env, trials: int, seed: int, entries, stack: bool | None
+           ) -> list[tuple[tuple, list[int], tuple]]:
+    """(program key, indices into `entries`, arguments) of each call that flies `entries`
+    (evaluate_all): BUG2 once (its trials are the same for every entry of it); each kind of
+    policy once with its members' params stacked, or (without `stack`) each policy."""
+    if stack is None:
+        stack = jax.default_backend() != "cpu"
+    kinds: dict[Any, list[int]] = {}
+    for i, (policy, _) in enumerate(entries):
+        kinds.setdefault(None if policy is None else policy.signature, []).append(i)
+    calls = []
+    for signature, members in kinds.items():
+        if signature is None:
+            calls.append(((env.config, trials, None, None), members, (None, trial_key(seed))))
+        elif stack:
+            params = jax.tree.map(lambda *x: np.stack(x), *[entries[i][0].params
+                                                             for i in members])
+            calls.append(((env.config, trials, signature, len(members)), members,
+                          (params, trial_key(seed))))
+        else:
+            calls += [((env.config, trials, signature, None), [i],
+                       (entries[i][0].params, trial_key(seed))) for i in members]
+    return calls
+
+
+def _result(env, trials: int, seed: int, policy: Policy | None, run_dir, stats,
+            wall_s: float) -> Result:
+    """The Result of one entry of evaluate_all from its trials' stats."""
+def _result(env, trials: int, seed: int, policy: Policy | None, run_dir, stats,
+            wall_s: float) -> Result:
     if policy is None:
-        params, approach, step, train_seed = None, BUG2, None, None
+        approach, step, train_seed = BUG2, None, None
     else:
-        check_policy(policy, env, run_dir)
-        params, train_seed = policy.params, policy.config.seed
-        approach = approach_of(policy.config)
+        approach, train_seed = approach_of(policy.config), policy.config.seed
         step = checkpoint.latest_step(run_dir) if policy.step is None else policy.step
-    rollout = _rollout(env, trials, policy)
-    tic = time.time()
-    stats = jax.device_get(rollout(params, trial_key(seed)))
     cfg = env.config
     return Result(approach=approach, scenario=cfg.scenario, task=cfg.task, wind=cfg.wind,
                   trials=trials, seed=seed, run_dir=None if run_dir is None else str(run_dir),
                   checkpoint_step=step, metrics=metrics(stats, env.dt, env.num_targets),
-                  stats=stats, wall_s=round(time.time() - tic, 1), ctrl_dt=env.dt,
-                  num_targets=env.num_targets, train_seed=train_seed)
+                  stats=stats, wall_s=wall_s, ctrl_dt=env.dt, num_targets=env.num_targets,
+                  train_seed=train_seed)
 
 
 # Statistics over training seeds ------------------------------------------------------
@@ -213,9 +280,12 @@ class Cell:
         return out
 
 
-# Compiled rollouts, kept by what fixes them: the setting, the trial count and what the policy
-# computes (Policy.signature): other seeds, checkpoints and runs of one kind compile once.
+# Compiled rollouts, kept by what fixes them: the setting, the trial count, what the policy
+# computes (Policy.signature) and how many fly at once: other seeds, checkpoints and runs of
+# one kind compile once. _AHEAD: those being compiled in compile_ahead's thread.
 _ROLLOUTS: dict[tuple, Any] = {}
+_AHEAD: dict[tuple, concurrent.futures.Future] = {}
+_POOL: concurrent.futures.ThreadPoolExecutor | None = None
 
 
 def rollout_policy(env, policy: Policy | None):
@@ -226,13 +296,25 @@ def rollout_policy(env, policy: Policy | None):
     return evaluation.on_obs(policy.apply), policy.initial_carry
 
 
-def _rollout(env, trials: int, policy: Policy | None):
-    key = (env.config, trials, None if policy is None else policy.signature)
+def _compile(env, trials: int, policy: Policy | None, stacked: int | None, args):
+    """The compiled rollout of `trials` (BUG2 when `policy` is None); with `stacked`, of
+    that many policies of `policy`'s kind at once (params with a leading axis, vmapped)."""
+    fn, init = rollout_policy(env, policy)
+    rollout = evaluation.make_rollout(  # trials split over the devices
+        env, fn, init, trials, record=True,
+        constrain=sharding.episode_constraint(sharding.make_mesh(), trials))
+    if stacked is not None:
+        rollout = jax.vmap(rollout, in_axes=(0, None))
+    return jax.jit(rollout).lower(*args).compile()
+
+
+def _compiled(key: tuple, env, policy: Policy | None, args):
+    """The program of `key` (see _calls): compiled before, being compiled ahead
+    (compile_ahead), or compiled now."""
     if key not in _ROLLOUTS:
-        fn, init = rollout_policy(env, policy)
-        _ROLLOUTS[key] = jax.jit(evaluation.make_rollout(  # trials split over the devices
-            env, fn, init, trials, record=True,
-            constrain=sharding.episode_constraint(sharding.make_mesh(), trials)))
+        ahead = _AHEAD.pop(key, None)
+        _ROLLOUTS[key] = (ahead.result() if ahead is not None
+                          else _compile(env, key[1], policy, key[3], args))
     return _ROLLOUTS[key]
 
 

@@ -581,7 +581,7 @@ def stop_reason(cfg: TrainConfig, successes: list[float], final: bool) -> str:
     `stop_success` for the last `stop_evals` evaluations, or its total steps."""
     k, target = cfg.stop_evals, cfg.stop_success
     if target is not None and len(successes) >= k and min(successes[-k:]) >= target:
-        return f"{TARGET_STOP} {target:g} for {k} evaluations"
+        return f"{TARGET_STOP} {target:g} for {k} evaluation{'s' if k > 1 else ''}"
     return "total steps" if final else ""
 
 

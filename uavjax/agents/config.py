@@ -25,19 +25,6 @@ MATMUL_DTYPES = ("float32", "bfloat16")
 NET_PRESETS = {"lstm": {"seq_len": 8, "burn_in": 4}, "mlp": {"seq_len": 1, "burn_in": 0}}
 # The actor network of an algorithm when none is given (the paper's pairings).
 DEFAULT_NET = {"td3": "lstm", "sac": "lstm", "ddpg": "mlp"}
-# The paper's approaches as named presets of the tree: paper name -> TrainConfig fields (on
-# top of NET_PRESETS and the field defaults). `approach_config` applies them; train.py's
-# --algo/--net pick the preset of that pair, and its --help lists them.
-APPROACHES = {
-    "3DDC-D": {"algo": "td3", "net": "lstm"},
-    "3DDC-S": {"algo": "sac", "net": "lstm", "tau": 0.02, "critic_lr": 1e-3},
-    "3DNDRL-D": {"algo": "ddpg", "net": "mlp"},
-    "3DNDRL-S": {"algo": "sac", "net": "mlp"},
-}
-# Named presets on top of an approach's (train.py --preset NAME; approach_config's
-# preset_name): "paper" keeps only the approach's algorithm and network, the paper's
-# hyper-parameters (the field defaults).
-PRESETS: dict[str, dict[str, Any]] = {"paper": {}}
 # The paper's training sweep (`train.py --paper`): transitions per approach and scenario,
 # navigation task, wind on (docs/design.md, "The paper's sweep").
 PAPER_BUDGETS = {
@@ -79,21 +66,42 @@ class Stage:
 # Named schedules (train.py --schedule NAME); a run's config.json holds the stages themselves.
 SCHEDULES: dict[str, tuple[Stage, ...]] = {
     "none": (),
-    # Targets within 2 m in x and y first, with FastTD3's mixed noise; then the task with half
-    # its targets behind an obstacle, from an empty buffer refilled by random actions.
+    # Targets within 2 m in x and y first; then the task as given, from an empty buffer
+    # refilled by random actions.
+    "near-first": (Stage(0, target_xy_range=2.0),
+                   Stage(134_400, fresh_buffer=True, warmup=10_000)),
+    # Near targets with FastTD3's mixed noise first; then the task with half its targets
+    # behind an obstacle, from an empty buffer refilled by random actions.
     "near-then-blocked": (Stage(0, target_xy_range=2.0, expl_noise_max=0.4),
                           Stage(134_400, blocked_targets=0.5, fresh_buffer=True,
                                 warmup=10_000)),
-    # The same without starting the second stage afresh.
-    "near-then-blocked-kept": (Stage(0, target_xy_range=2.0, expl_noise_max=0.4),
-                               Stage(134_400, blocked_targets=0.5)),
 }
+
+
+# The paper's approaches as named presets of the tree: paper name -> TrainConfig fields (on
+# top of NET_PRESETS and the field defaults, which are the paper's hyper-parameters), with
+# the best settings found for the recurrent double critics (docs/experiments/).
+# `approach_config` applies them; train.py's --algo/--net pick the preset of that pair, and
+# its --help lists them.
+APPROACHES = {
+    "3DDC-D": {"algo": "td3", "net": "lstm", "tau": 0.02, "critic_lr": 1e-3,
+               "preact_bound": 2.0, "schedule": SCHEDULES["near-first"]},
+    "3DDC-S": {"algo": "sac", "net": "lstm", "tau": 0.02, "critic_lr": 1e-3},
+    "3DNDRL-D": {"algo": "ddpg", "net": "mlp"},
+    "3DNDRL-S": {"algo": "sac", "net": "mlp"},
+}
+# Named presets on top of an approach's (train.py --preset NAME; approach_config's
+# preset_name): "paper" keeps only the approach's algorithm and network, the paper's
+# hyper-parameters (the field defaults); "small" makes the networks 64 wide (the LSTM
+# stays 32), for a quick demo on a laptop.
+PRESETS: dict[str, dict[str, Any]] = {"paper": {}, "small": {"mlp_hidden": 64}}
 
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
     """Training configuration, validated when made (a bad value is a one-line ValueError).
-    The defaults are 3DDC-D's; `approach_config` builds the config of any approach."""
+    The field defaults are the paper's hyper-parameters for td3 with an LSTM actor;
+    `approach_config` builds the config of an approach from its preset (APPROACHES)."""
 
     algo: str = _f("td3", "learning algorithm: td3, sac or ddpg", choices=ALGOS)
     net: str = _f("lstm", "actor network: lstm (an LSTM whose state runs through each "
@@ -137,12 +145,12 @@ class TrainConfig:
     expl_noise: float = _f(0.1, "td3/ddpg: std of the Gaussian exploration noise")
     expl_noise_max: float | None = _f(None, "td3/ddpg: FastTD3's mixed exploration noise: "
                                       "env i of N explores at its own std, spread evenly "
-                                      "from --expl-noise to this (fixed per env); unset: "
+                                      "from --expl-noise to this (fixed per env); none: "
                                       "every env at --expl-noise")
     preact_bound: float | None = _f(None, "td3/ddpg: add to the actor loss the mean square "
                                     "of its pre-tanh outputs beyond +-this, so that no "
                                     "command stays saturated where tanh's gradient "
-                                    "vanishes; unset: no penalty")
+                                    "vanishes; none: no penalty")
     alpha_lr: float = _f(3e-4, "sac: learning rate of the entropy temperature")
     init_alpha: float = _f(0.1, "sac: initial entropy temperature")
     target_entropy: float = _f(-3.0, "sac: target entropy of the automatic temperature")
@@ -163,12 +171,12 @@ class TrainConfig:
                                "buffer, step 0)")
 
     # Evaluation and logging.
-    eval_every: int = _f(100_000, "transitions between evaluations, logs and checkpoints")
+    eval_every: int = _f(33_600, "transitions between evaluations, logs and checkpoints")
     eval_episodes: int = _f(64, "deterministic evaluation episodes (a fixed seeded set)")
-    stop_success: float | None = _f(None, "end each seed's run once its periodic evaluation "
+    stop_success: float | None = _f(0.9, "end each seed's run once its periodic evaluation "
                                     "has reached this success --stop-evals times in a row "
                                     "(its checkpoint of that step is its last; a group's "
-                                    "other seeds go on); unset: train to --total-steps")
+                                    "other seeds go on); none: train to --total-steps")
     stop_evals: int = _f(2, "evaluations in a row at --stop-success that end a run")
     keep_checkpoints: bool = _f(False, "keep every checkpoint, not only the last two (all "
                                 "but the latest without the replay buffer): to choose one "
@@ -359,17 +367,18 @@ def approach_config(approach: str | None = None, /, preset_name: str | None = No
 
 
 def preset_values() -> dict[str, dict[str, Any]]:
-    """{field: {preset: value}} of the fields that an approach's preset, or a named preset
-    on top of 3DDC-D's, sets to other than the field's default (for --help and
+    """{field: {preset: value}} of the fields that an approach's preset sets to other than
+    the field's default, and of those a named preset sets (for --help and
     docs/options.md)."""
     defaults = TrainConfig()
     out: dict[str, dict[str, Any]] = {}
-    names = [(a, a, None) for a in APPROACHES] + [
-        (f"--preset {n}", "3DDC-D", n) for n, p in PRESETS.items() if p]
-    for label, approach, name in names:
-        for field, value in preset(approach, name=name)[1].items():
+    for approach in APPROACHES:
+        for field, value in preset(approach)[1].items():
             if field not in ("algo", "net") and value != getattr(defaults, field):
-                out.setdefault(field, {})[label] = value
+                out.setdefault(field, {})[approach] = value
+    for name, fields in PRESETS.items():
+        for field, value in fields.items():
+            out.setdefault(field, {})[f"--preset {name}"] = value
     return out
 
 
