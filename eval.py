@@ -2,6 +2,8 @@
 
     python eval.py --run-dir runs/3DDC-D-s2-nav [--scenario 2] [--task waypoint] [--trials 100]
     python eval.py --approach bug2 [--scenario 2] [--task nav]
+    python eval.py --policy 3DDC-D-s2 [...]     (a shipped agent: python -m uavjax.zoo list)
+    python eval.py --paper --policy all         (the paper's tables from the shipped agents)
     python eval.py --run-dir RUN --step N --seed 1    (checkpoint N on another trial set)
     python eval.py --run-dir RUN --choose [--last 8] --seed 1   (a checkpoint on a validation set)
     python eval.py --run-dir RUN --step chosen --scenario 2 --task waypoint   (... then fly it)
@@ -73,6 +75,10 @@ def _parser() -> tuple[cli.Parser, list[str]]:
                         formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--run-dir", action="append", default=[], type=Path,
                         help="a training run (with --paper and --held-out: may repeat)")
+    parser.add_argument("--policy", action="append", default=[], metavar="NAME",
+                        help="a shipped agent (python -m uavjax.zoo list), flown as a "
+                             "--run-dir; 'all': every shipped agent (with --paper and "
+                             "--held-out: may repeat)")
     parser.add_argument("--step", type=_step_arg, default=None, metavar="N",
                         help="the run's checkpoint N (default its latest; a run trained with "
                              "--keep-checkpoints holds every one), or 'chosen': the one its "
@@ -119,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     prog = parser.prog
     env = cli.given_options(args, env_options)
+    args.run_dir += _shipped(prog, args.policy, args.paper)
     mode = _check(prog, args, env)
 
     from uavjax import eval_modes as modes
@@ -137,12 +144,27 @@ def main(argv: list[str] | None = None) -> int:
         "choose": lambda: modes.choose(run_dir, env, opts, args.last),
         "held-out": lambda: modes.held_out(args.run_dir, env, opts, args.step),
         "paper": lambda: modes.paper(args.run_dir, args.runs, env, opts,
-                                     tuple(args.scenarios), tuple(args.tasks)),
+                                     tuple(args.scenarios), tuple(args.tasks),
+                                     search=not args.policy or args.runs is not None),
         "group": lambda: modes.group(run_dir, env, opts, args.step, approach),
         "single": lambda: modes.single(run_dir, env, opts, args.step, approach, video),
     }
     cli.run(prog, calls[mode])
     return 0
+
+
+def _shipped(prog: str, names: list[str], paper: bool) -> list[Path]:
+    """The folders of the shipped agents named (uavjax.zoo; 'all': every one, or with
+    --paper the paper's, named <approach>-s<scenario>); an unknown name: one line."""
+    from uavjax import zoo
+
+    known = zoo.names()
+    if "all" in names:
+        names = [n for n in names if n != "all"] + (zoo.paper_names() if paper else known)
+    for name in names:
+        if name not in known:
+            cli.fail(prog, f"unknown policy {name!r}: the shipped are {', '.join(known)}")
+    return [zoo.ROOT / name for name in dict.fromkeys(names)]
 
 
 def _check(prog: str, args, env: dict) -> str:
@@ -171,6 +193,8 @@ def _check(prog: str, args, env: dict) -> str:
     if args.video and mode != "single":
         cli.fail(prog, "--video films one evaluation: give --run-dir RUN or --approach bug2")
     if mode == "choose":
+        if args.policy:
+            cli.fail(prog, "a shipped agent holds one checkpoint: --choose goes with --run-dir")
         if args.approach is not None:
             cli.fail(prog, "--choose flies one --run-dir's checkpoints: drop --approach")
         if {"scenario", "task", "num_pillars", "num_boxes"} & set(env):

@@ -43,10 +43,11 @@ def crossing(path: Path, success: float) -> int | None:
 
 
 def watch(command: list[str], progress: dict[int, Path], success: float, budget: float,
-          poll: float = 1.0) -> dict[int, tuple[int, float] | None]:
+          poll: float = 1.0, to_end: bool = False) -> dict[int, tuple[int, float] | None]:
     """Run `command`; {seed: (step, seconds from the start) of its first evaluation at
     `success`, or None}. The time of a row is when it appeared in the file (within
-    `poll` s)."""
+    `poll` s). The command is stopped once every seed has crossed (with `to_end`: left to
+    end on its own) or after `budget` s."""
     start = time.time()
     proc = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
@@ -61,7 +62,7 @@ def watch(command: list[str], progress: dict[int, Path], success: float, budget:
                         found[seed] = (step, time.time() - start)
                         print(f"seed {seed}: {success:.2f} at {step:,} transitions, "
                               f"{found[seed][1]:.0f} s", flush=True)
-            if all(v is not None for v in found.values()):
+            if not to_end and all(v is not None for v in found.values()):
                 break
     finally:
         if proc.poll() is None:
@@ -92,6 +93,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="seconds after which the command is stopped (default 3600)")
     parser.add_argument("--brax", action="store_true",
                         help="time benchmarks/brax_sac.py instead of train.py")
+    parser.add_argument("--to-end", action="store_true",
+                        help="let the command end on its own (its stop rule, its total "
+                             "steps) within the budget instead of stopping it once every "
+                             "seed has crossed")
     parser.add_argument("--run-dir", type=Path, default=None,
                         help="where the run goes (default a fresh temporary folder)")
     parser.add_argument("options", nargs=argparse.REMAINDER,
@@ -114,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
         progress = {s: (run_dir / f"seed{s}" if s is not None else run_dir) / "progress.csv"
                     for s in seeds}
     print(f"time_to_success: {shlex.join(command)}", flush=True)
-    found = watch(command, progress, args.success, args.budget)
+    found = watch(command, progress, args.success, args.budget, to_end=args.to_end)
     reached = [v for v in found.values() if v is not None]
     for seed, value in found.items():
         if value is None:

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import uavjax.envs as envs
-from uavjax import checkpoint, paths, plot, protocol, report
+from uavjax import checkpoint, paths, plot, protocol, report, zoo
 from uavjax.agents.config import approach_of
 from uavjax.errors import UsageError
 from uavjax.policy import Policy, load_policy
@@ -142,7 +142,7 @@ def _evaluate_runs(runs: dict[int | None, Path | None], env_fields: dict, opts: 
     plan = []  # (run, policy, output folder, stem)
     for seed, d in runs.items():
         out = _output(opts.out, d, group_dir is not None,
-                      d / "eval" if d is not None else BUG2_OUT)
+                      zoo.eval_dir(d) if d is not None else BUG2_OUT)
         stem = base + ("" if step is None else f"-step{policies[seed].step}")
         names = [f"{stem}.{ext}" for ext in ("json", "csv") + (("png",) if opts.figure
                                                                 else ())]
@@ -330,19 +330,20 @@ def _choose_run(settings: dict, opts: Options, run_dir: Path, steps: list[int], 
 
 # the paper's sweep ----------------------------------------------------------------------------
 def paper(run_dirs: list[Path], runs_root: Path | None, env_fields: dict, opts: Options,
-          scenarios=(1, 2), tasks=("nav", "waypoint")
+          scenarios=(1, 2), tasks=("nav", "waypoint"), search: bool = True
           ) -> dict[tuple[int, str, str], protocol.Cell | None]:
-    """The paper's sweep: every approach (the runs of `run_dirs`, and those found under
-    `runs_root`, default runs/) on every (scenario, task), BUG2 beside them; tables.md,
-    results.json, trials/ and one trajectory figure per setting in opts.out (default
-    runs/paper). Returns {(scenario, task, approach): cell, None where not trained}."""
+    """The paper's sweep: every approach (the runs of `run_dirs`, and with `search` those
+    found under `runs_root`, default runs/) on every (scenario, task), BUG2 beside them;
+    tables.md, results.json, trials/ and one trajectory figure per setting in opts.out
+    (default runs/paper). Returns {(scenario, task, approach): cell, None where not
+    trained}."""
     root = runs_root or Path("runs")
-    if not root.is_dir() and (runs_root is not None or not run_dirs):
+    if search and not root.is_dir() and (runs_root is not None or not run_dirs):
         raise UsageError(f"runs folder not found: {root} (train first, or name the runs "
                          "with --run-dir)")
     out = opts.out or PAPER_OUT
     paths.check_new_output(out, opts.overwrite)
-    runs = protocol.find_runs(root) if root.is_dir() else {}
+    runs = protocol.find_runs(root) if search and root.is_dir() else {}
     given: dict[tuple[str, int], dict[int, Path]] = {}
     for run_dir in run_dirs:
         cfg = checkpoint.read_config(run_dir)

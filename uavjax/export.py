@@ -1,6 +1,7 @@
 """A trained policy as an ONNX model, for onnxruntime and other tools outside JAX.
 
     python -m uavjax.export RUN_DIR --out policy.onnx [--overwrite]
+    python -m uavjax.export 3DDC-D-s2 --out policy.onnx      (a shipped agent, uavjax.zoo)
 
 The model is the deterministic policy of `load_policy(RUN_DIR)` (the latest checkpoint),
 converted by jax2onnx with a dynamic batch dimension "batch":
@@ -24,7 +25,8 @@ import argparse
 import json
 from pathlib import Path
 
-from uavjax import cli, paths
+from uavjax import cli, paths, zoo
+from uavjax.checkpoint import CheckpointError
 from uavjax.errors import UsageError
 
 CARRY_NAMES = ("carry_c", "carry_h")  # flax's LSTM carry is (c, h)
@@ -71,8 +73,10 @@ def export(run_dir: str | Path, out: str | Path, overwrite: bool = False) -> Pat
     UsageError (one line) for an unusable run directory or output, or an existing `out`
     without `overwrite`."""
     out = Path(out)
-    if not Path(run_dir).is_dir():
-        raise UsageError(f"run directory not found: {run_dir}")
+    try:
+        run_dir = zoo.resolve(run_dir)
+    except CheckpointError as err:
+        raise UsageError(str(err)) from None
     if out.is_dir():
         raise UsageError(f"--out {out} is a folder; name the .onnx file to write")
     paths.check_writable_dir(out.parent, "output folder")
@@ -97,13 +101,17 @@ def export(run_dir: str | Path, out: str | Path, overwrite: bool = False) -> Pat
 def main(argv: list[str] | None = None) -> int:
     parser = cli.Parser(prog="python -m uavjax.export", description=__doc__,
                         formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("run_dir", type=Path, help="a training run (its latest checkpoint)")
+    parser.add_argument("run_dir", type=Path, metavar="RUN_DIR",
+                        help="a training run (its latest checkpoint) or a shipped agent's "
+                             "name")
     parser.add_argument("--out", type=Path, default=None,
-                        help="the .onnx file to write (default RUN_DIR/policy.onnx)")
+                        help="the .onnx file to write (default RUN_DIR/policy.onnx; for a "
+                             "shipped agent NAME.onnx)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing file")
     args = parser.parse_args(argv)
-    out = cli.run(parser.prog, export, args.run_dir, args.out or args.run_dir / "policy.onnx",
-                  args.overwrite)
+    default = (args.run_dir / "policy.onnx" if args.run_dir.is_dir()
+               else Path(f"{args.run_dir.name}.onnx"))
+    out = cli.run(parser.prog, export, args.run_dir, args.out or default, args.overwrite)
     print(f"wrote {out}")
     return 0
 

@@ -1,5 +1,5 @@
-"""`load_policy(run_dir[, step])`: a trained actor as a jitted function, without the training
-code."""
+"""`load_policy(run_dir[, step])`: a trained actor (of a run, or a shipped agent by name) as a
+jitted function, without the training code."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from typing import Any, Callable
 import jax
 import jax.numpy as jnp
 
-from uavjax import checkpoint
+from uavjax import checkpoint, zoo
 from uavjax.agents.config import TrainConfig
 from uavjax.agents.learner import make_agent
 from uavjax.envs import observation
@@ -51,12 +51,11 @@ class Policy:
 
 
 def load_policy(run_dir: str | Path, step: int | None = None) -> Policy:
-    """The actor of checkpoint `step` (default the latest; a run trained with
-    `keep_checkpoints` holds every one); `checkpoint.CheckpointError` (one line) if
+    """The actor of a run directory's checkpoint `step` (default the latest; a run trained
+    with `keep_checkpoints` holds every one), or of the shipped agent of that name
+    (uavjax.zoo: `load_policy("3DDC-D-s2")`); `checkpoint.CheckpointError` (one line) if
     unusable."""
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        raise checkpoint.CheckpointError(f"run directory not found: {run_dir}")
+    run_dir = zoo.resolve(run_dir)
     step = checkpoint.latest_step(run_dir) if step is None else step
     config = checkpoint.read_config(run_dir, step)
     agent = make_agent(config)

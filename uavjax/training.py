@@ -34,7 +34,7 @@ from flax import struct
 from tqdm import tqdm
 
 import uavjax.envs as envs
-from uavjax import checkpoint, evaluation, sharding
+from uavjax import checkpoint, evaluation, sharding, zoo
 from uavjax.agents.config import TrainConfig
 from uavjax.agents.learner import Agent, AgentOptState, AgentParams, make_agent
 from uavjax.agents.networks import Carry, reset_carry
@@ -601,8 +601,12 @@ def is_target_stop(reason: str) -> bool:
 
 
 def learner_source_runs(init_from: str | Path, seeds: Sequence[int]) -> list[Path]:
-    """The run each seed fine-tunes from: `init_from`, or of a group, the seed's seed<S>/."""
-    source = Path(init_from)
+    """The run each seed fine-tunes from: `init_from` (a run directory, or a shipped agent's
+    name: uavjax.zoo), or of a group, the seed's seed<S>/."""
+    try:
+        source = zoo.resolve(init_from)
+    except checkpoint.CheckpointError:  # prepare's check says what is missing
+        source = Path(init_from)
     group = group_seeds(source)
     return [seed_dir(source, s) if s in group else source for s in seeds]
 
@@ -618,6 +622,13 @@ def _init_learners(sources: list[Path], seeds: list[int], ts: TrainingState) -> 
     states = []                                                 # what is missing
     for k, (seed, run) in enumerate(zip(seeds, sources)):
         state = seed_state(ts, k)
+        if zoo.is_shipped(run):  # an actor only: its critics and optimisers start afresh
+            actor = checkpoint.restore_policy(run, state.params.actor)
+            print(f"note: seed {seed} starts from the actor of the shipped {run.name} (its "
+                  "critics and optimiser states from scratch)", file=sys.stderr)
+            states.append(state.replace(params=state.params.replace(
+                actor=actor, target_actor=actor)))
+            continue
         step, learner = checkpoint.restore_learner(
             run, {"params": state.params, "opt": state.opt},
             step=None if finished[k] else common)

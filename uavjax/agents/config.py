@@ -168,7 +168,8 @@ class TrainConfig:
     init_from: str | None = _f(None, "fine-tune: start from the networks, target networks "
                                "and optimiser states of this run's latest checkpoint (its "
                                "algo, net and widths unless given; fresh envs and replay "
-                               "buffer, step 0)")
+                               "buffer, step 0), or from the actor of the shipped agent of "
+                               "this name (python -m uavjax.zoo list; fresh critics)")
 
     # Evaluation and logging.
     eval_every: int = _f(33_600, "transitions between evaluations, logs and checkpoints")

@@ -1,0 +1,137 @@
+"""The shipped agents (uavjax.zoo, policies/): a run's actor shipped by name is what
+load_policy, export, eval.py and --init-from read; the agents in the repository match their
+manifest's hashes, load in JAX and onnxruntime alike, and fly (the regression guard)."""
+
+import dataclasses
+import json
+
+import jax
+import numpy as np
+import pytest
+from stub_env import TINY, StubEnv
+from test_cli import one_line_exit_2
+
+import uavjax
+from uavjax import checkpoint, export, training, zoo
+from uavjax.agents.config import TrainConfig
+
+SHIPPED = zoo.names()
+KEYS = {"approach", "algo", "net", "scenario", "task", "worlds", "command", "seed",
+        "transitions", "commit", "cpu", "config", "files", "evaluations"}
+# What a shipped agent may lose on another CPU (XLA rounds its kernels differently there)
+# before the guard calls it broken.
+GUARD_MARGIN = 0.15
+
+
+@pytest.fixture
+def zoo_dir(tmp_path, monkeypatch):
+    """An empty policies/ folder of the tests' own."""
+    root = tmp_path / "policies"
+    root.mkdir()
+    monkeypatch.setattr(zoo, "ROOT", root)
+    monkeypatch.setattr(zoo, "MANIFEST", root / "manifest.json")
+    return root
+
+
+def ship_tiny(tmp_path, name="tiny-s1"):
+    """A TINY run in the stub, shipped as `name` (no evaluations: they fly the real env)."""
+    run = tmp_path / "run"
+    training.train(TINY, run, progress=False, env=StubEnv())
+    spec = zoo.add(run, name, "python train.py --algo td3 --scenario 1", evaluations=())
+    return run, spec
+
+
+def test_a_shipped_run_is_read_by_name_everywhere_a_run_is(tmp_path, zoo_dir):
+    run, spec = ship_tiny(tmp_path)
+    assert zoo.names() == ["tiny-s1"] and spec["transitions"] == TINY.total_steps
+    assert spec["files"] == zoo.files("tiny-s1") and "policy.onnx" in spec["files"]
+    assert json.loads(zoo.MANIFEST.read_text())["policies"]["tiny-s1"]["seed"] == 0
+    # only the actor and the config ship: no critics, optimiser states or replay buffer
+    assert sorted(p.name for p in (zoo_dir / "tiny-s1" / "checkpoints" / "512").iterdir()
+                  if p.is_dir()) == ["config", "policy"]
+    mine, shipped = uavjax.load_policy(run), uavjax.load_policy("tiny-s1")
+    assert shipped.config == mine.config and shipped.step == mine.step
+    jax.tree.map(np.testing.assert_array_equal, shipped.params, mine.params)
+    assert zoo.eval_dir(zoo_dir / "tiny-s1").parts[-3:] == ("runs", "tiny-s1", "eval")
+    out = export.export("tiny-s1", tmp_path / "tiny.onnx")  # export by name
+    assert out.read_bytes() == (zoo_dir / "tiny-s1" / zoo.ONNX).read_bytes()
+    assert zoo.check(["tiny-s1"]) == []
+    (zoo_dir / "tiny-s1" / "config.json").write_text("{}")
+    assert "config.json is missing or differs" in zoo.check(["tiny-s1"])[0]
+    with pytest.raises(checkpoint.CheckpointError, match="nor is it the name of a shipped "
+                                                          "policy: tiny-s1"):
+        uavjax.load_policy("no-such-agent")
+    with pytest.raises(zoo.UsageError, match="shipped already"):
+        zoo.add(run, "tiny-s1", "python train.py")
+
+
+def test_init_from_a_shipped_agent_starts_from_its_actor_and_fresh_critics(tmp_path, zoo_dir):
+    run, _ = ship_tiny(tmp_path, "3DDC-D-s1")
+    assert zoo.paper_names() == ["3DDC-D-s1"]  # named as the paper's 3DDC-D of scenario 1
+    tuned = tmp_path / "tuned"
+    cfg = dataclasses.replace(TINY, init_from="3DDC-D-s1", total_steps=16 * 8)
+    training.train(cfg, tuned, progress=False, env=StubEnv())
+    first = np.genfromtxt(tuned / "progress.csv", delimiter=",", names=True)[0]
+    last = np.genfromtxt(run / "progress.csv", delimiter=",", names=True)[-1]
+    for key in ("eval_success", "eval_return"):  # step 0 flies the shipped actor
+        assert first[key] == last[key]
+    # the critics are fresh: those of a run started from scratch with this seed
+    template = training.seed_state(training.make_trainer(TINY, StubEnv()).init(), 0)
+    fresh = template.params.critic
+    ts = training._init_learners([zoo_dir / "3DDC-D-s1"], [0],
+                                 training.stack_states([template]))
+    got = training.seed_state(ts, 0).params
+    jax.tree.map(np.testing.assert_array_equal, got.critic, fresh)
+    jax.tree.map(np.testing.assert_array_equal, got.actor,
+                 uavjax.load_policy("3DDC-D-s1").params)
+
+
+def test_unknown_shipped_names_are_one_line(capsys, zoo_dir):
+    import eval as eval_cli
+
+    assert "unknown policy 'nope'" in one_line_exit_2(eval_cli.main, ["--policy", "nope"],
+                                                      capsys)
+    assert "unknown policy 'nope'" in one_line_exit_2(zoo.main, ["rebuild", "nope"], capsys)
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_the_shipped_agents_match_their_manifest(name):
+    spec = zoo.entry(name)
+    assert KEYS <= set(spec), KEYS - set(spec)
+    assert spec["files"] == zoo.files(name)  # nothing missing, changed or added
+    policy = uavjax.load_policy(name)
+    assert policy.config == TrainConfig.from_json(spec["config"])
+    assert policy.step == spec["transitions"]
+    assert zoo.rebuild_command(name)[2:-2] == spec["command"].split()[2:]
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_each_shipped_onnx_model_acts_as_its_jax_policy(name):
+    import onnxruntime as ort
+
+    policy = uavjax.load_policy(name)
+    session = ort.InferenceSession(str(zoo.ROOT / name / zoo.ONNX))
+    obs = np.random.default_rng(0).uniform(0, 5, (8, policy.obs_size)).astype(np.float32)
+    carry = policy.initial_carry((8,))
+    feeds = {"obs": obs} | {n: np.asarray(c) for n, c in
+                            zip(("carry_c", "carry_h"), jax.tree.leaves(carry))}
+    action, *_ = session.run(None, feeds)
+    np.testing.assert_allclose(action, np.asarray(policy(obs, carry)[0]), atol=1e-5)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SHIPPED)
+def test_each_shipped_agent_still_flies(name, tmp_path):
+    """The regression guard: `eval.py --policy NAME` on the manifest's guard trials (the
+    first of the protocol's) succeeds at least as often as the manifest says, less
+    GUARD_MARGIN. Fails where the env, the observation layout, the controller or the loader
+    drift."""
+    import eval as eval_cli
+
+    guard = next(e for e in zoo.entry(name)["evaluations"] if e["setting"] == "guard")
+    assert eval_cli.main(["--policy", name, "--trials", str(guard["trials"]), "--seed",
+                          str(guard["seed"]), "--out", str(tmp_path), "--no-figure"]) == 0
+    [written] = tmp_path.glob("*.json")
+    [result] = json.loads(written.read_text())
+    got = result["metrics"]["success"]
+    assert got >= guard["success"] - GUARD_MARGIN, (name, got, guard)

@@ -1,0 +1,298 @@
+"""The trained agents that ship with uavjax (the repository's policies/ folder, installed as
+`uavjax.policies`), each by name: `load_policy("3DDC-D-s2")`, `eval.py --policy NAME`,
+`python -m uavjax.export NAME`, `train.py --init-from NAME`.
+
+    python -m uavjax.zoo list                      # the names, what each is, its figures
+    python -m uavjax.zoo check [NAME ...]          # fly each on its manifest's trials, compare
+    python -m uavjax.zoo rebuild NAME [--run-dir DIR]   # retrain it with its manifest's command
+    python -m uavjax.zoo add RUN_DIR NAME --command "python train.py ..." [--step N]
+
+A shipped agent is a run directory in miniature, `policies/<NAME>/`: its `config.json`, one
+orbax checkpoint holding the actor's parameters and the config only (no critics, optimiser
+states or replay buffer), and its ONNX model `policy.onnx` (uavjax.export). Everything that
+reads a run's policy reads it. `policies/manifest.json` has an entry per agent: approach,
+scenario, task, world family, the training command, seed, transitions, commit, CPU, the
+config, the files' SHA-256, and the evaluations it produced (`eval.py`'s protocol: the
+trials, their seed, success, collision and time-out rates, mean time), which `check` flies
+again: on the CPU that wrote them the same numbers, digit for digit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import importlib.resources
+import json
+import platform
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+from uavjax import checkpoint
+from uavjax.errors import UsageError
+
+
+def _root() -> Path:
+    """The folder of the shipped agents: the checkout's top-level policies/ (editable
+    installs, source checkouts), else the installed package's data (uavjax.policies)."""
+    repo = Path(__file__).resolve().parents[1] / "policies"
+    if (repo / "__init__.py").exists():
+        return repo
+    return Path(str(importlib.resources.files("uavjax.policies")))
+
+
+ROOT = _root()
+MANIFEST = ROOT / "manifest.json"
+ONNX = "policy.onnx"
+# The settings an entry's evaluations fly, in its own scenario: label -> EnvConfig fields.
+# "guard" is the regression guard's (tests/test_zoo.py): navigation on the first trials.
+SETTINGS = {"nav": {"task": "nav"}, "waypoint": {"task": "waypoint"}, "guard": {"task": "nav"}}
+# What `add` records: (setting, trials, trial seed), the protocol's 100 trials of seed 0.
+EVALUATIONS = (("nav", 100, 0), ("guard", 20, 0))
+
+
+def manifest() -> dict[str, dict[str, Any]]:
+    """{name: entry} of the shipped agents (empty where none ship)."""
+    if not MANIFEST.exists():
+        return {}
+    try:
+        return json.loads(MANIFEST.read_text())["policies"]
+    except (ValueError, KeyError, TypeError) as err:
+        raise UsageError(f"{MANIFEST} is malformed ({err})") from None
+
+
+def names() -> list[str]:
+    return list(manifest())
+
+
+def paper_names() -> list[str]:
+    """The shipped agents of the paper's sweep: each named <approach>-s<scenario>."""
+    return [n for n, e in manifest().items() if n == f"{e['approach']}-s{e['scenario']}"]
+
+
+def is_shipped(path: str | Path) -> bool:
+    """Whether `path` is a shipped agent's folder."""
+    try:
+        return Path(path).resolve().parent == ROOT
+    except OSError:
+        return False
+
+
+def resolve(source: str | Path) -> Path:
+    """A run directory as given, or the folder of the shipped agent of that name; a
+    one-line CheckpointError naming the shipped agents where it is neither."""
+    path = Path(source)
+    if path.is_dir():
+        return path
+    entries = manifest()
+    if str(source) in entries:
+        return ROOT / str(source)
+    shipped = ", ".join(entries) or "none"
+    raise checkpoint.CheckpointError(f"run directory not found: {source} (nor is it the "
+                                     f"name of a shipped policy: {shipped})")
+
+
+def entry(name: str) -> dict[str, Any]:
+    entries = manifest()
+    if name not in entries:
+        raise UsageError(f"unknown policy {name!r}: the shipped are "
+                         f"{', '.join(entries) or 'none'}")
+    return entries[name]
+
+
+def eval_dir(run_dir: Path) -> Path:
+    """Where an evaluation of `run_dir` writes by default: its eval/ folder, or for a
+    shipped agent runs/<NAME>/eval (the package's folder stays as shipped)."""
+    return Path("runs") / run_dir.name / "eval" if is_shipped(run_dir) else run_dir / "eval"
+
+
+def sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def files(name: str) -> dict[str, str]:
+    """{path relative to the agent's folder: SHA-256} of every file it ships."""
+    folder = ROOT / name
+    return {str(p.relative_to(folder)): sha256(p)
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+# check ----------------------------------------------------------------------------------
+def evaluate(name: str, setting: str, trials: int, seed: int) -> dict[str, float]:
+    """The figures of the shipped agent `name` on `setting` (SETTINGS) of its scenario:
+    `trials` paper trials of trial seed `seed`."""
+    from uavjax import eval_modes, protocol
+    from uavjax.policy import load_policy
+
+    policy = load_policy(ROOT / name)
+    fields = {"scenario": policy.config.env.scenario} | SETTINGS[setting]
+    if fields["scenario"] == "random":
+        fields["held_out_worlds"] = True
+    env = eval_modes.make_env(fields)
+    return figures(protocol.evaluate(env, trials, seed, policy, ROOT / name))
+
+
+def figures(result) -> dict[str, float]:
+    """The manifest's figures of a protocol.Result."""
+    return {k: round(float(result.metrics[k]), 4)
+            for k in ("success", "collision", "timeout", "time_all", "waypoint_pct")}
+
+
+def check(selected: list[str] | None = None) -> list[str]:
+    """Fly each shipped agent (or those `selected`) on its manifest's evaluations and its
+    files against their hashes; returns the differences (empty: all as shipped)."""
+    problems = []
+    for name in selected or names():
+        spec = entry(name)
+        for rel, digest in spec["files"].items():
+            path = ROOT / name / rel
+            if not path.is_file() or sha256(path) != digest:
+                problems.append(f"{name}: {rel} is missing or differs from its SHA-256")
+        for ev in spec["evaluations"]:
+            got = evaluate(name, ev["setting"], ev["trials"], ev["seed"])
+            want = {k: ev[k] for k in got}
+            line = (f"{name}, {ev['setting']}, {ev['trials']} trials of seed {ev['seed']}: "
+                    f"success {got['success']:.2f} (manifest {want['success']:.2f})")
+            print(line, flush=True)
+            if got != want:
+                problems.append(f"{name}, {ev['setting']}: {got} where the manifest has "
+                                f"{want}")
+    return problems
+
+
+# add ------------------------------------------------------------------------------------
+def add(run_dir: Path, name: str, command: str, step: int | None = None,
+        evaluations: tuple[tuple[str, int, int], ...] = EVALUATIONS,
+        overwrite: bool = False) -> dict[str, Any]:
+    """Ship the actor of `run_dir`'s checkpoint `step` (default its latest) as `name`:
+    write policies/<name>/ (config.json, the actor-only checkpoint, policy.onnx), fly its
+    `evaluations` ((setting, trials, trial seed), ...) and record its manifest entry."""
+    import orbax.checkpoint as ocp
+
+    from uavjax import export
+    from uavjax.agents.config import approach_of
+    from uavjax.policy import load_policy
+    from uavjax.runlog import last_progress_row
+
+    folder = ROOT / name
+    if (name in manifest() or folder.exists()) and not overwrite:
+        raise UsageError(f"{name} is shipped already ({folder}); pass --overwrite to "
+                         "replace it")
+    policy = load_policy(run_dir, step)
+    if folder.exists():
+        import shutil
+
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+    checkpoint.write_config_json(folder, policy.config)
+    options = ocp.CheckpointManagerOptions(max_to_keep=None, create=True)
+    with ocp.CheckpointManager((folder / "checkpoints").absolute(), options=options) as mngr:
+        mngr.save(policy.step, args=ocp.args.Composite(
+            policy=ocp.args.StandardSave(policy.params),
+            config=ocp.args.JsonSave(policy.config.to_json())))
+        mngr.wait_until_finished()
+    export.export(folder, folder / ONNX)
+    cfg = policy.config
+    row = last_progress_row(run_dir)
+    spec = {
+        "approach": approach_of(cfg), "algo": cfg.algo, "net": cfg.net,
+        "scenario": cfg.env.scenario, "task": cfg.env.task,
+        "worlds": "random" if cfg.env.scenario == "random" else f"scenario {cfg.env.scenario}",
+        "command": command, "seed": cfg.seed, "transitions": policy.step,
+        "train_eval_success": row.get("eval_success"), "train_wall_s": row.get("wall_s"),
+        "stopped": row.get("stopped"), "commit": _commit(), "cpu": _cpu(),
+        "config": cfg.to_json(), "files": files(name), "evaluations": [],
+    }
+    for setting, trials, seed in evaluations:
+        spec["evaluations"].append({"setting": setting, "trials": trials, "seed": seed}
+                                   | evaluate(name, setting, trials, seed))
+    entries = manifest() | {name: spec}
+    tmp = MANIFEST.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"policies": entries}, indent=1) + "\n")
+    tmp.replace(MANIFEST)  # atomic: the manifest is the old one or the new one
+    return spec
+
+
+def _commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True,
+                              capture_output=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def _cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+# rebuild --------------------------------------------------------------------------------
+def rebuild_command(name: str, run_dir: Path | None = None) -> list[str]:
+    """The training command of the shipped agent `name` (its manifest's), into `run_dir`
+    (default runs/rebuild-<NAME>)."""
+    words = shlex.split(entry(name)["command"])
+    if words[:2] != ["python", "train.py"]:
+        raise UsageError(f"{name}'s command is not a train.py command: {words}")
+    run_dir = run_dir or Path("runs") / f"rebuild-{name}"
+    return [sys.executable, str(Path(__file__).resolve().parents[1] / "train.py"),
+            *words[2:], "--run-dir", str(run_dir)]
+
+
+def main(argv: list[str] | None = None) -> int:
+    from uavjax import cli
+
+    parser = cli.Parser(prog="python -m uavjax.zoo", description=__doc__.splitlines()[0],
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="what", required=True)
+    sub.add_parser("list", help="the shipped agents and their figures")
+    p_check = sub.add_parser("check", help="fly the shipped agents on their manifest's trials")
+    p_check.add_argument("names", nargs="*", help="default all")
+    p_rebuild = sub.add_parser("rebuild", help="retrain a shipped agent from its manifest")
+    p_rebuild.add_argument("name")
+    p_rebuild.add_argument("--run-dir", type=Path, default=None,
+                           help="default runs/rebuild-<NAME>")
+    p_add = sub.add_parser("add", help="ship a run's actor under a name")
+    p_add.add_argument("run_dir", type=Path)
+    p_add.add_argument("name")
+    p_add.add_argument("--command", required=True, help="the command that trained it")
+    p_add.add_argument("--step", type=cli.positive_int, default=None,
+                       help="its checkpoint (default the latest)")
+    p_add.add_argument("--waypoints", action="store_true",
+                       help="record the waypoint mission's 100 trials too")
+    p_add.add_argument("--overwrite", action="store_true")
+    args = parser.parse_args(argv)
+    if args.what == "list":
+        for name, spec in cli.run(parser.prog, manifest).items():
+            shown = "; ".join(f"{e['setting']} {e['success']:.2f}" for e in spec["evaluations"])
+            print(f"{name}: {spec['approach']}, {spec['worlds']}, {spec['task']}, seed "
+                  f"{spec['seed']}, {spec['transitions']:,} transitions; success {shown}")
+        return 0
+    if args.what == "rebuild":
+        command = cli.run(parser.prog, rebuild_command, args.name, args.run_dir)
+        print(f"rebuild: {shlex.join(command)}", flush=True)
+        return subprocess.call(command)
+    cli.enable_compilation_cache()
+    if args.what == "check":
+        problems = cli.run(parser.prog, check, args.names)
+        for line in problems:
+            print(f"differs: {line}")
+        print("all as shipped" if not problems else f"{len(problems)} differences")
+        return 1 if problems else 0
+    if not args.run_dir.is_dir():
+        cli.fail(parser.prog, f"run directory not found: {args.run_dir}")
+    spec = cli.run(parser.prog, add, args.run_dir, args.name, args.command, args.step,
+                   EVALUATIONS + ((("waypoint", 100, 0),) if args.waypoints else ()),
+                   args.overwrite)
+    print(f"shipped {args.name}: {json.dumps(spec['evaluations'])}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
