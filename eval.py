@@ -63,8 +63,10 @@ BUG2_NAMES = ("bug2", "3DBUG2")
 CHOSEN = "chosen"  # --step chosen (uavjax.eval_modes.CHOSEN)
 # The environment options of an evaluation; every other EnvConfig field is the paper's (and
 # in random worlds the default layout family, from the held-out world ids).
+FAULT_OPTIONS = ("lidar_noise_std", "lidar_bias", "beam_dropout", "dropout_reads",
+                 "stuck_beam", "target_noise_std")  # uavjax.envs.faults.FIELDS
 ENV_OPTIONS = ("scenario", "task", "wind", "episode_length", "num_pillars", "num_boxes",
-               "blocked_targets")
+               "blocked_targets", *FAULT_OPTIONS)
 
 
 def _parser() -> tuple[cli.Parser, list[str]]:
@@ -186,6 +188,9 @@ def _check(prog: str, args, env: dict) -> str:
     if "blocked_targets" in env and mode != "single":
         cli.fail(prog, "--blocked-targets weights one evaluation's targets: drop --choose, "
                        "--held-out and --paper")
+    if set(FAULT_OPTIONS) & set(env) and (mode != "single" or args.approach in BUG2_NAMES):
+        cli.fail(prog, "sensor faults go with one evaluation of a trained policy (--run-dir "
+                       "or --policy; BUG2 reads its own 1080-beam scan)")
     if args.last is not None and mode != "choose":
         cli.fail(prog, "--last goes with --choose")
     if args.runs is not None and mode != "paper":

@@ -1,6 +1,8 @@
 """ONNX export (`python -m uavjax.export`): onnxruntime against `load_policy` on recorded
 observations, for an LSTM and an MLP agent, and the command's bad inputs."""
 
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -43,6 +45,9 @@ def test_onnx_policy_matches_load_policy(tmp_path, windy2, algo, net):
     model = onnx.load(str(tmp_path / "p.onnx"))
     meta = {p.key: p.value for p in model.metadata_props}
     assert meta["approach"] == {"lstm": "3DDC-D", "mlp": "3DNDRL-S"}[net]
+    assert json.loads(meta["sensor_faults"]) == {  # trained without sensor faults
+        "lidar_noise_std": 0.0, "lidar_bias": 0.0, "beam_dropout": 0.0,
+        "dropout_reads": "max", "stuck_beam": None, "target_noise_std": 0.0}
     session = ort.InferenceSession(str(tmp_path / "p.onnx"))
     names = [i.name for i in session.get_inputs()]
     assert names == (["obs", "carry_c", "carry_h"] if net == "lstm" else ["obs"])

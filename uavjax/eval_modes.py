@@ -22,6 +22,7 @@ from typing import Any
 import uavjax.envs as envs
 from uavjax import checkpoint, paths, plot, protocol, report, zoo
 from uavjax.agents.config import approach_of
+from uavjax.envs import faults
 from uavjax.errors import UsageError
 from uavjax.policy import Policy, load_policy
 
@@ -138,6 +139,7 @@ def _evaluate_runs(runs: dict[int | None, Path | None], env_fields: dict, opts: 
     base = f"{name}-s{scenario}-{fields['task']}-seed{opts.seed}"
     if fields.get("blocked_targets") is not None:
         base += f"-blocked{fields['blocked_targets']:g}"
+    base += faults.label(fields)
     fmt = _video_format(video, opts.trials) if video else None
     plan = []  # (run, policy, output folder, stem)
     for seed, d in runs.items():

@@ -12,8 +12,9 @@ converted by jax2onnx with a dynamic batch dimension "batch":
 - outputs: `action` (batch, 3) in [-1, 1] (what `env.step` takes), and for an LSTM actor the
   next carry `next_carry_c`, `next_carry_h`, fed back as the next step's carry.
 
-The observation layout, the action's meaning and the run's approach are in the model's
-metadata (`metadata_props`). The model's matmuls are float32 also for a run trained with
+The observation layout, the action's meaning, the run's approach, the sensor faults it
+trained with (uavjax.envs.faults) and its whole config are in the model's metadata
+(`metadata_props`). The model's matmuls are float32 also for a run trained with
 `--matmul-dtype bfloat16` (an MLP actor's JAX policy then rounds its matmul operands to
 bfloat16; the two differ by about 1e-3 in the action). Needs the `export` extra:
 `pip install -e ".[export]"`.
@@ -38,7 +39,7 @@ def to_onnx(policy):
     import jax2onnx
 
     from uavjax.agents.config import approach_of
-    from uavjax.envs import observation
+    from uavjax.envs import faults, observation
 
     carry = policy.initial_carry((1,))
     leaves, treedef = jax.tree.flatten(carry)
@@ -60,6 +61,8 @@ def to_onnx(policy):
         "observation": json.dumps(observation.names(policy.config.env.num_beams)),
         "action": "[-1, 1]^3: forward speed, climb rate, yaw change (uavjax UAVNavEnv.command)",
         "carry": "zeros at every episode start; next_carry_* fed back" if leaves else "none",
+        "sensor_faults": json.dumps({k: getattr(policy.config.env, k)
+                                     for k in faults.FIELDS}),
         "config": json.dumps(policy.config.to_json()),
     }
     for key, value in meta.items():

@@ -54,6 +54,19 @@ class EnvConfig:
     lidar_fov_deg: float = option(270.0, "field of view of the lidar ring in degrees")
     max_range: float = option(10.0, "lidar range in m; a miss reads max_range")
 
+    # Sensor faults (uavjax.envs.faults): the observation's, never the physics'.
+    lidar_noise_std: float = option(0.0, "Gaussian noise on each observed lidar range, std "
+                                    "in m (0: off)")
+    lidar_bias: float = option(0.0, "bias added to each observed lidar range in m (0: off)")
+    beam_dropout: float = option(0.0, "probability that an observed beam drops out at a "
+                                 "control step and reads --dropout-reads (0: off)")
+    dropout_reads: str = option("max", "what a dropped beam reads: max (a miss) or zero",
+                                choices=("max", "zero"))
+    stuck_beam: int | None = option(None, "this observed beam keeps the range it read at the "
+                                    "episode's start (none: off)")
+    target_noise_std: float = option(0.0, "Gaussian noise on the observed target position "
+                                     "relative to the vehicle, std per axis in m (0: off)")
+
     # Reward and termination.
     arrival_radius: float = option(0.5, "arrival when the 3-D distance to the target is below "
                                    "this (m)")
@@ -135,7 +148,8 @@ class EnvConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 fail(f"{name} must be a positive number, got {value!r}")
-        for name in ("wind_theta", "wind_sigma", "wind_max", "collision_range"):
+        for name in ("wind_theta", "wind_sigma", "wind_max", "collision_range",
+                     "lidar_noise_std", "target_noise_std"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 fail(f"{name} must be a non-negative number, got {value!r}")
@@ -182,6 +196,18 @@ class EnvConfig:
         if self.blocked_targets > 0 and (self.scenario == 1 or self.task != "nav"):
             fail("blocked_targets needs obstacles and drawn targets: scenario 2 or random, "
                  "task nav")
+        if not (isinstance(self.lidar_bias, (int, float)) and math.isfinite(self.lidar_bias)
+                and abs(self.lidar_bias) < self.max_range):
+            fail(f"lidar_bias must be a number of magnitude below max_range "
+                 f"({self.max_range} m), got {self.lidar_bias!r}")
+        if not 0 <= self.beam_dropout <= 1:
+            fail(f"beam_dropout must be a probability in [0, 1], got {self.beam_dropout!r}")
+        if self.dropout_reads not in ("max", "zero"):
+            fail(f"unknown dropout_reads {self.dropout_reads!r}: choose max or zero")
+        if self.stuck_beam is not None and not (
+                isinstance(self.stuck_beam, int) and 0 <= self.stuck_beam < self.num_beams):
+            fail(f"stuck_beam must be a beam index in [0, {self.num_beams}) or none, got "
+                 f"{self.stuck_beam!r}")
         if not 0 <= self.obstacle_clearance <= 3.0:
             fail(f"obstacle_clearance must be in [0, 3] m, got {self.obstacle_clearance!r}")
 

@@ -17,7 +17,7 @@ from brax.envs import base as brax_base
 from flax import struct
 from mujoco import mjx
 
-from uavjax.envs import controller, lidar, observation, scene, wind, worlds
+from uavjax.envs import controller, faults, lidar, observation, scene, wind, worlds
 from uavjax.envs.config import RISER_CENTRES, WAYPOINTS, EnvConfig
 
 # Candidates drawn per rejection-sampled target; P(all rejected) < 1e-17.
@@ -184,7 +184,13 @@ class UAVNavEnv(brax_base.Env):
              if cfg.wind else jnp.zeros(3))
         prev_action = jnp.zeros(3)
         ranges = self.scan(data, model=model)
-        obs = self._observe(data, ranges, target, prev_action)
+        if faults.active(cfg):
+            k_fault = faults.key(rng)
+            stuck = ranges[cfg.stuck_beam] if cfg.stuck_beam is not None else jnp.zeros(())
+            info["stuck_range"] = stuck
+            obs = self._observe(data, ranges, target, prev_action, k_fault, stuck)
+        else:
+            obs = self._observe(data, ranges, target, prev_action)
         zero = jnp.zeros(())
         metrics = {
             "reward/arrival": zero, "reward/collision": zero, "success": zero,
@@ -341,7 +347,11 @@ class UAVNavEnv(brax_base.Env):
             r_progress = f32(cfg.progress_reward * (info["target_distance"] - dist))
             shaping = {"reward/progress": r_progress}
             info = {**info, "target_distance": jnp.linalg.norm(target - pos)}
-        obs = self._observe(data, ranges, target, cmd)
+        if faults.active(cfg):
+            k_fault = faults.key(info["rng"])
+            obs = self._observe(data, ranges, target, cmd, k_fault, info["stuck_range"])
+        else:
+            obs = self._observe(data, ranges, target, cmd)
         nonfinite = ~jnp.all(jnp.isfinite(obs))
         obs = jnp.where(nonfinite, 0.0, obs)  # reported in metrics, ends the episode
         done = collided | completed | nonfinite
@@ -357,11 +367,15 @@ class UAVNavEnv(brax_base.Env):
         return state.replace(pipeline_state=data, obs=obs, reward=reward,
                              done=f32(done), metrics=metrics, info=info)
 
-    def _observe(self, data, ranges, target, prev_action) -> jnp.ndarray:
+    def _observe(self, data, ranges, target, prev_action, fault_key=None,
+                 stuck=None) -> jnp.ndarray:
         """The observation (uavjax.envs.observation): ranges, previous command, heading,
-        elevation and distance to the target."""
+        elevation and distance to the target; with a `fault_key`, as the faulty sensors
+        report them (uavjax.envs.faults)."""
         pose = self.pose(data)
-        return jnp.concatenate([ranges, prev_action,
-                                target_features(target - pose[:3], pose[3])])
+        rel = target - pose[:3]
+        if fault_key is not None:
+            ranges, rel = faults.sense(fault_key, ranges, rel, stuck, self.config)
+        return jnp.concatenate([ranges, prev_action, target_features(rel, pose[3])])
 
 

@@ -1,0 +1,117 @@
+"""Sensor faults (uavjax.envs.faults): their statistics over many draws, and that they
+change the observation only: the physics, collisions and rewards stay the nominal env's."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import jitted
+from test_cli import one_line_exit_2
+
+import uavjax.envs as envs
+from uavjax.envs import faults
+from uavjax.errors import UsageError
+
+NOMINAL = envs.EnvConfig()
+DRAWS = 4000
+
+
+def sensed(key_seed=0, ranges=5.0, **fields):
+    """`DRAWS` draws of faults.sense on 20 beams reading `ranges` and a target 3 m ahead."""
+    cfg = dataclasses.replace(NOMINAL, **fields)
+    keys = jax.random.split(jax.random.key(key_seed), DRAWS)
+    r = jnp.full((cfg.num_beams,), ranges, jnp.float32)
+    rel = jnp.array([3.0, 0.0, 0.0])
+    out, target = jax.vmap(lambda k: faults.sense(k, r, rel, jnp.float32(7.0), cfg))(keys)
+    return np.asarray(out), np.asarray(target)
+
+
+def test_range_noise_and_bias_statistics():
+    out, target = sensed(lidar_noise_std=0.05, lidar_bias=0.1)
+    assert abs(out.mean() - 5.1) < 0.002 and abs(out.std() - 0.05) < 0.002
+    np.testing.assert_array_equal(target, np.tile([3.0, 0.0, 0.0], (DRAWS, 1)))
+    near, _ = sensed(ranges=0.0, lidar_noise_std=0.5)  # clipped into [0, max_range]
+    far, _ = sensed(ranges=10.0, lidar_noise_std=0.5)
+    assert near.min() == 0.0 and far.max() == 10.0 and (near == 0).mean() > 0.4
+
+
+@pytest.mark.parametrize("reads, value", [("max", 10.0), ("zero", 0.0)])
+def test_dropout_rate_and_reading(reads, value):
+    out, _ = sensed(beam_dropout=0.1, dropout_reads=reads)
+    dropped = out == value
+    assert np.all(dropped | (out == 5.0))
+    assert abs(dropped.mean() - 0.1) < 0.005  # 80 000 beam draws: std 0.001
+    per_beam = dropped.mean(axis=0)  # independent per beam
+    assert per_beam.min() > 0.08 and per_beam.max() < 0.12
+
+
+def test_stuck_beam_and_target_noise():
+    out, target = sensed(stuck_beam=3, target_noise_std=0.2, lidar_noise_std=0.01)
+    np.testing.assert_array_equal(out[:, 3], 7.0)  # the frozen reading, never noised
+    assert abs(out[:, 4].std() - 0.01) < 0.001
+    assert np.all(np.abs(target.mean(axis=0) - [3.0, 0.0, 0.0]) < 0.02)
+    np.testing.assert_allclose(target.std(axis=0), 0.2, atol=0.01)
+
+
+@pytest.mark.slow  # compiles an env of its own
+def test_faults_change_the_observation_only(windy2):
+    """Same actions, same seed: the faulty env's physics, wind, rewards and dones are the
+    nominal's to the bit; its observations differ, per env and per reset, reproducibly."""
+    fields = dict(lidar_noise_std=0.05, beam_dropout=0.1, stuck_beam=0, target_noise_std=0.1)
+    nominal, faulty = windy2, jitted(2, "nav", True, **fields)
+    keys = jax.random.split(jax.random.key(3), 4)
+    a, b = jax.vmap(nominal.reset)(keys), jax.vmap(faulty.reset)(keys)
+    again = jax.vmap(faulty.reset)(keys)
+    np.testing.assert_array_equal(a.pipeline_state.qpos, b.pipeline_state.qpos)
+    np.testing.assert_array_equal(b.obs, again.obs)  # reproducible from the seed
+    assert not np.array_equal(a.obs[:, :20], b.obs[:, :20])
+    assert not np.array_equal(b.obs[0, 1:20], b.obs[1, 1:20])  # drawn per env
+    stuck = b.obs[:, 0]
+    actions = jnp.tile(jnp.array([0.5, 0.2, -0.3]), (4, 1))
+    for _ in range(3):
+        a, b = jax.vmap(nominal.step)(a, actions), jax.vmap(faulty.step)(b, actions)
+        np.testing.assert_array_equal(a.pipeline_state.qpos, b.pipeline_state.qpos)
+        np.testing.assert_array_equal(a.info["wind"], b.info["wind"])
+        np.testing.assert_array_equal(a.reward, b.reward)
+        np.testing.assert_array_equal(a.done, b.done)
+        np.testing.assert_array_equal(b.obs[:, 0], stuck)  # frozen for the episode
+        np.testing.assert_array_equal(a.obs[:, 20:23], b.obs[:, 20:23])  # the command
+        assert not np.array_equal(a.obs[:, 23:], b.obs[:, 23:])  # the noisy target
+
+
+@pytest.mark.parametrize("fields, message", [
+    ({"lidar_noise_std": -0.1}, "lidar_noise_std must be a non-negative"),
+    ({"lidar_bias": 12.0}, "lidar_bias must be a number of magnitude below"),
+    ({"beam_dropout": 1.5}, "beam_dropout must be a probability"),
+    ({"dropout_reads": "nan"}, "unknown dropout_reads"),
+    ({"stuck_beam": 20}, "stuck_beam must be a beam index in \\[0, 20\\)"),
+    ({"target_noise_std": float("nan")}, "target_noise_std must be a non-negative"),
+])
+def test_bad_fault_settings_are_one_line(fields, message):
+    with pytest.raises(UsageError, match=message):
+        envs.EnvConfig(**fields)
+
+
+def test_bad_fault_options_exit_2(capsys):
+    import train as train_py
+
+    assert "beam_dropout must be a probability" in one_line_exit_2(
+        train_py.main, ["--beam-dropout", "2"], capsys)
+    assert "stuck_beam must be a beam index" in one_line_exit_2(
+        train_py.main, ["--stuck-beam", "-1"], capsys)
+
+
+def test_eval_offers_every_fault_and_names_its_files(capsys):
+    import eval as eval_cli
+
+    assert eval_cli.FAULT_OPTIONS == faults.FIELDS  # eval.py offers every fault
+    assert faults.label({"beam_dropout": 0.1, "stuck_beam": 3, "lidar_bias": 0.0,
+                         "dropout_reads": "zero"}) == \
+        "-beam_dropout0.1-dropout_reads-zero-stuck_beam3"
+    assert faults.label({"dropout_reads": "max", "stuck_beam": None}) == ""
+    assert "sensor faults go with one evaluation of a trained policy" in one_line_exit_2(
+        eval_cli.main, ["--approach", "bug2", "--beam-dropout", "0.1"], capsys)
+    assert "sensor faults go with one evaluation" in one_line_exit_2(
+        eval_cli.main, ["--paper", "--lidar-noise-std", "0.05"], capsys)

@@ -1,0 +1,66 @@
+"""Sensor faults: what the agent's observation gets wrong about the world (EnvConfig's
+"sensor faults" fields, all off by default).
+
+The env computes its physics, collisions, arrivals and rewards from the true lidar ranges and
+the true target; only the observation passes through `sense`, which in order adds the range
+bias and Gaussian range noise (clipped to [0, max_range]), drops beams (each beam, each
+control step, with probability `beam_dropout`, reading max range or zero), freezes the stuck
+beam at what it read at the episode's start, and adds Gaussian noise to the target's
+position relative to the vehicle (per axis, m) before its heading, elevation and distance
+are computed. The faults draw from a stream of their own, so that a seed's wind and targets
+are the nominal env's; with every fault off the env is the nominal env bit for bit.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from uavjax.envs.config import EnvConfig
+
+FIELDS = ("lidar_noise_std", "lidar_bias", "beam_dropout", "dropout_reads", "stuck_beam",
+          "target_noise_std")  # EnvConfig's
+STREAM = 0x5EED_FA17  # the faults' own random stream, folded out of the env's
+
+
+def key(rng: jax.Array) -> jax.Array:
+    """The faults' key of a reset or step: folded out of the env's key, which goes on as
+    without faults, so that the wind and the targets of a seed are the nominal env's."""
+    return jax.random.fold_in(rng, STREAM)
+
+
+def active(config: EnvConfig) -> bool:
+    """Whether any sensor fault is on."""
+    return bool(config.lidar_noise_std or config.lidar_bias or config.beam_dropout
+                or config.stuck_beam is not None or config.target_noise_std)
+
+
+def label(fields: dict) -> str:
+    """The sensor faults set in `fields` (EnvConfig fields) as a file-name suffix, e.g.
+    "-beam_dropout0.1-stuck_beam3"; empty where none is set."""
+    set_ = {k: fields[k] for k in FIELDS if fields.get(k) not in (None, 0, 0.0)
+            and not (k == "dropout_reads" and fields[k] == "max")}
+    return "".join(f"-{k}{v:g}" if not isinstance(v, str) else f"-{k}-{v}"
+                   for k, v in set_.items())
+
+
+def sense(key: jax.Array, ranges: jnp.ndarray, rel_target: jnp.ndarray, stuck: jnp.ndarray,
+          config: EnvConfig) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """(the ranges, the relative target position) as the faulty sensors report them;
+    `stuck` is the stuck beam's frozen reading (ignored without a stuck beam)."""
+    k_noise, k_drop, k_target = jax.random.split(key, 3)
+    out = ranges
+    if config.lidar_bias or config.lidar_noise_std:
+        out = out + config.lidar_bias
+        if config.lidar_noise_std:
+            out = out + config.lidar_noise_std * jax.random.normal(k_noise, out.shape)
+        out = jnp.clip(out, 0.0, config.max_range)
+    if config.beam_dropout:
+        dropped = jax.random.uniform(k_drop, out.shape) < config.beam_dropout
+        value = config.max_range if config.dropout_reads == "max" else 0.0
+        out = jnp.where(dropped, value, out)
+    if config.stuck_beam is not None:
+        out = out.at[config.stuck_beam].set(stuck)
+    if config.target_noise_std:
+        rel_target = rel_target + config.target_noise_std * jax.random.normal(k_target, (3,))
+    return out.astype(ranges.dtype), rel_target
