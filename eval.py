@@ -11,6 +11,7 @@
     python eval.py --run-dir RUN --video [--video-trials 3] [--video-format gif]
     python eval.py --paper [--runs runs] [--run-dir DIR ...] [--out runs/paper]
     python eval.py --held-out [--run-dir DIR ...] [--trials 100] [--out runs/held-out]
+    python eval.py --robustness --policy 3DDC-D-s2 [--factors beam_dropout ...] [--out DIR]
 
 All trials of an approach are one jitted batched rollout, and every approach sees the same
 seeded targets and wind (--seed picks the set). One evaluation prints its table and writes
@@ -39,6 +40,13 @@ success against the obstacle count (default runs/held-out).
 --blocked-targets P draws that fraction of one evaluation's navigation targets with an
 obstacle in the way (the straight line from the start passes within the collision range of
 a riser), a diagnostic of how well an agent detours; its outputs' stem ends in -blockedP.
+
+Sensor faults (--lidar-noise-std, --lidar-bias, --beam-dropout, --dropout-reads,
+--stuck-beam, --target-noise-std; uavjax.envs.faults) fly one evaluation with a faulty
+observation (BUG2: a faulty scan), on the same trials; the outputs' stem names them.
+--robustness flies BUG2 and every --run-dir / --policy against each fault of --factors over
+its grid (eval_modes.ROBUSTNESS), one at a time, and writes robustness.md, results.json
+and robustness.png (default runs/robustness).
 
 --choose flies each kept checkpoint of a run trained with --keep-checkpoints (the last
 --last of them) on a validation set of trials (--seed, default 1: never the protocol's seed 0)
@@ -109,6 +117,12 @@ def _parser() -> tuple[cli.Parser, list[str]]:
     parser.add_argument("--paper", action="store_true", help="the whole sweep of the paper")
     parser.add_argument("--held-out", action="store_true",
                         help="BUG2 and every --run-dir on the same held-out random worlds")
+    parser.add_argument("--robustness", action="store_true",
+                        help="BUG2 and every --run-dir / --policy against each sensor fault "
+                             "over a grid (one at a time)")
+    parser.add_argument("--factors", nargs="+", default=None, metavar="FACTOR",
+                        help="--robustness: the faults to sweep (default all: "
+                             "lidar_noise_std lidar_bias beam_dropout target_noise_std)")
     parser.add_argument("--runs", type=Path, default=None,
                         help="--paper: folder searched for runs (default runs)")
     parser.add_argument("--scenarios", type=int, nargs="+", choices=(1, 2), default=(1, 2),
@@ -148,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
         "paper": lambda: modes.paper(args.run_dir, args.runs, env, opts,
                                      tuple(args.scenarios), tuple(args.tasks),
                                      search=not args.policy or args.runs is not None),
+        "robustness": lambda: modes.robustness(args.run_dir, env, opts, args.factors,
+                                               args.step),
         "group": lambda: modes.group(run_dir, env, opts, args.step, approach),
         "single": lambda: modes.single(run_dir, env, opts, args.step, approach, video),
     }
@@ -181,16 +197,19 @@ def _check(prog: str, args, env: dict) -> str:
     elif {"num_pillars", "num_boxes"} & set(env):
         cli.fail(prog, "--num-pillars and --num-boxes go with --scenario random")
     modes = [m for m, on in (("choose", args.choose), ("held-out", args.held_out),
-                             ("paper", args.paper)) if on]
+                             ("paper", args.paper), ("robustness", args.robustness)) if on]
     if len(modes) > 1:
-        cli.fail(prog, "--choose, --held-out and --paper are modes of their own: give one")
+        cli.fail(prog, "--choose, --held-out, --paper and --robustness are modes of their "
+                       "own: give one")
     mode = modes[0] if modes else "single"
+    if args.factors is not None and mode != "robustness":
+        cli.fail(prog, "--factors goes with --robustness")
     if "blocked_targets" in env and mode != "single":
         cli.fail(prog, "--blocked-targets weights one evaluation's targets: drop --choose, "
                        "--held-out and --paper")
-    if set(FAULT_OPTIONS) & set(env) and (mode != "single" or args.approach in BUG2_NAMES):
-        cli.fail(prog, "sensor faults go with one evaluation of a trained policy (--run-dir "
-                       "or --policy; BUG2 reads its own 1080-beam scan)")
+    if set(FAULT_OPTIONS) & set(env) and mode != "single":
+        cli.fail(prog, "sensor faults go with one evaluation (--robustness sweeps them "
+                       "itself)")
     if args.last is not None and mode != "choose":
         cli.fail(prog, "--last goes with --choose")
     if args.runs is not None and mode != "paper":
@@ -212,6 +231,12 @@ def _check(prog: str, args, env: dict) -> str:
         if args.approach is not None or "scenario" in env:
             cli.fail(prog, "--held-out flies BUG2 and the --run-dirs in random worlds: drop "
                            "--approach and --scenario")
+    elif mode == "robustness":
+        if args.approach is not None:
+            cli.fail(prog, "--robustness flies BUG2 and the --run-dirs / --policy agents: "
+                           "drop --approach")
+        if isinstance(args.step, int) and len(args.run_dir) != 1:
+            cli.fail(prog, "--step N picks a checkpoint of one --run-dir")
     elif mode == "paper":
         if {"scenario", "task"} & set(env) or args.approach is not None:
             cli.fail(prog, "--paper sweeps every approach: use --scenarios and --tasks "

@@ -111,7 +111,39 @@ def test_eval_offers_every_fault_and_names_its_files(capsys):
                          "dropout_reads": "zero"}) == \
         "-beam_dropout0.1-dropout_reads-zero-stuck_beam3"
     assert faults.label({"dropout_reads": "max", "stuck_beam": None}) == ""
-    assert "sensor faults go with one evaluation of a trained policy" in one_line_exit_2(
-        eval_cli.main, ["--approach", "bug2", "--beam-dropout", "0.1"], capsys)
     assert "sensor faults go with one evaluation" in one_line_exit_2(
         eval_cli.main, ["--paper", "--lidar-noise-std", "0.05"], capsys)
+    assert "--factors goes with --robustness" in one_line_exit_2(
+        eval_cli.main, ["--approach", "bug2", "--factors", "beam_dropout"], capsys)
+    assert "unknown robustness factor(s) mass" in one_line_exit_2(
+        eval_cli.main, ["--robustness", "--factors", "mass", "--out", "/nonexistent/x"],
+        capsys)
+
+
+@pytest.mark.slow  # compiles BUG2 and an actor, each with and without a fault
+def test_robustness_sweeps_a_fault_beside_bug2(tmp_path):
+    """eval_modes.robustness: every run and BUG2 at each grid point on the same trials; its
+    nominal point is the plain evaluation's figures; a dropout of every beam reading zero
+    (an obstacle on every side) makes BUG2 fly otherwise; the files are written."""
+    from test_eval import fake_run
+
+    from uavjax import eval_modes, protocol
+
+    run = fake_run(tmp_path / "run", env={"scenario": 2})
+    opts = eval_modes.Options(trials=4, out=tmp_path / "rob")
+    grid = {"beam_dropout": (0.0, 1.0)}
+    rows = eval_modes.robustness([run], {"dropout_reads": "zero"}, opts, grid=grid)
+    assert [(r["value"], r["approach"]) for r in rows] == [
+        (0.0, "3DBUG2"), (0.0, "3DDC-D"), (1.0, "3DBUG2"), (1.0, "3DDC-D")]
+    env = eval_modes.make_env({"scenario": 2, "dropout_reads": "zero"})
+    plain = protocol.evaluate_all(env, 4, 0, [(None, None), (eval_modes.load(run), run)])
+    for row, r in zip(rows[:2], plain):
+        assert (row["success"], row["time_all"]) == (r.metrics["success"],
+                                                     r.metrics["time_all"])
+    assert (rows[0]["success"], rows[0]["time_all"]) != (rows[2]["success"],
+                                                         rows[2]["time_all"])
+    assert all(0 <= r["success_low"] <= r["success"] <= r["success_high"] <= 1 for r in rows)
+    for name in ("robustness.md", "results.json", "robustness.png"):
+        assert (tmp_path / "rob" / name).stat().st_size > 0
+    with pytest.raises(UsageError, match="already holds results"):  # unless asked
+        eval_modes.robustness([run], {}, opts, grid=grid)

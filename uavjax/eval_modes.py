@@ -6,7 +6,8 @@
   the seeds (mean and 95 % interval);
 - `held_out`: BUG2 and runs side by side on the same held-out random worlds;
 - `choose`: each kept checkpoint of a run on a validation set of trials, and the chosen one;
-- `paper`: the paper's sweep, its Tables 1 and 2 over training seeds.
+- `paper`: the paper's sweep, its Tables 1 and 2 over training seeds;
+- `robustness`: BUG2 and runs against each sensor fault over a grid.
 
 Every approach of a setting flies the same seeded trials (uavjax.protocol). Nothing already
 written is replaced unless `overwrite`; bad input raises a one-line UsageError.
@@ -18,6 +19,8 @@ import dataclasses
 import json
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 import uavjax.envs as envs
 from uavjax import checkpoint, paths, plot, protocol, report, zoo
@@ -264,6 +267,88 @@ def held_out(run_dirs: list[Path], env_fields: dict, opts: Options,
         plot.plot_obstacle_success(results, out / "obstacles.png")
     print(f"wrote {out / 'held-out.md'}, {out / 'results.json'}, trials/ and figures in {out}")
     return results
+
+
+# robustness ---------------------------------------------------------------------------------
+# The sensor faults' grids (uavjax.envs.faults): each factor's values, its first the nominal.
+ROBUSTNESS = {
+    "lidar_noise_std": (0.0, 0.02, 0.05, 0.1, 0.2),
+    "lidar_bias": (0.0, -0.2, -0.1, 0.1, 0.2),
+    "beam_dropout": (0.0, 0.05, 0.1, 0.2, 0.4),
+    "target_noise_std": (0.0, 0.1, 0.2, 0.5, 1.0),
+}
+UNITS = {"lidar_noise_std": "m", "lidar_bias": "m", "beam_dropout": "", "target_noise_std": "m"}
+ROBUSTNESS_OUT = Path("runs") / "robustness"
+
+
+def robustness(run_dirs: list[Path], env_fields: dict, opts: Options,
+               factors: tuple[str, ...] | None = None, step: int | str | None = None,
+               grid: dict[str, tuple[float, ...]] | None = None) -> list[dict]:
+    """BUG2 and every run of `run_dirs` (each seed's, for a group's folder) on the same
+    trials with each sensor fault of `factors` (default all of `grid`, default ROBUSTNESS)
+    swept over its grid, one at a time, the others off; the nominal setting flown once.
+    Writes robustness.md, results.json (a row per factor, value and run: success with its
+    95 % Wilson interval, collision and time-out rates) and robustness.png (success against
+    each factor, one curve per run) to opts.out (default runs/robustness). Returns the
+    rows."""
+    grid = grid or ROBUSTNESS
+    factors = tuple(factors or grid)
+    unknown = [f for f in factors if f not in grid]
+    if unknown:
+        raise UsageError(f"unknown robustness factor(s) {', '.join(unknown)}: choose from "
+                         f"{', '.join(grid)}")
+    out = opts.out or ROBUSTNESS_OUT
+    paths.check_new_output(out, opts.overwrite)
+    runs = [r for d in run_dirs for r in runs_of(d).values()]
+    entries = [(None, None)] + [(load(r, step), r) for r in runs]
+    scenario = env_fields.get("scenario") or (entries[1][0].config.env.scenario
+                                              if len(entries) > 1 else 2)
+    base = {"task": "nav"} | env_fields | {"scenario": scenario}
+    if scenario == "random":
+        base["held_out_worlds"] = True
+    flown: dict[tuple[str, float], list[protocol.Result]] = {}
+    nominal = None
+    rows = []
+    for factor in factors:
+        for value in grid[factor]:
+            if value == grid[factor][0] and nominal is not None:
+                results = nominal
+            else:
+                env = make_env(base | {factor: value})
+                results = protocol.evaluate_all(env, opts.trials, opts.seed, entries)
+                if value == grid[factor][0]:
+                    nominal = results
+            flown[factor, value] = results
+            for r in results:
+                m = r.metrics
+                low, high = plot.wilson_interval(np.array([m["success"]]),
+                                                 np.array([r.trials]))
+                rows.append({"factor": factor, "value": value, "approach": r.approach,
+                             "label": r.label, "run_dir": r.run_dir,
+                             "train_seed": r.train_seed, "success": m["success"],
+                             "success_low": float(low[0]), "success_high": float(high[0]),
+                             "collision": m["collision"], "timeout": m["timeout"],
+                             "time_all": m["time_all"]})
+                print(f"{factor} {value:g}: {r.label}: success {100 * m['success']:.0f} %, "
+                      f"{m['n_collision']} collisions, {m['n_timeout']} time-outs",
+                      flush=True)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(
+        {"scenario": scenario, "task": base["task"], "trials": opts.trials,
+         "seed": opts.seed, "commit": protocol.commit(), "grid": {f: grid[f] for f in factors},
+         "rows": [protocol.finite(r) for r in rows]}, indent=1, allow_nan=False))
+    table = report.robustness_table(rows, UNITS)
+    (out / "robustness.md").write_text(
+        f"Sensor faults, one at a time: scenario {scenario}, {base['task']}, evaluation seed "
+        f"{opts.seed}, {opts.trials} trials per point (the same trials at every point), "
+        f"success % [95 % Wilson interval]; `python eval.py --robustness` at commit "
+        f"{protocol.commit()}.\n\n" + table)
+    print(table)
+    if opts.figure:
+        plot.plot_robustness(rows, factors, UNITS, out / "robustness.png")
+    print(f"wrote {out / 'robustness.md'}, {out / 'results.json'}"
+          + (f", {out / 'robustness.png'}" if opts.figure else ""))
+    return rows
 
 
 # choosing a checkpoint ------------------------------------------------------------------------

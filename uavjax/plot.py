@@ -190,6 +190,30 @@ def plot_obstacle_success(results: list, out: Path) -> Path:
     return save(fig, out)
 
 
+def plot_robustness(rows: list[dict], factors: tuple[str, ...], units: dict[str, str],
+                    out: Path) -> Path:
+    """eval.py --robustness: success against each factor (a panel each, side by side), one
+    curve per run with its 95 % Wilson band."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(factors), figsize=(3.4 * len(factors), 3.2),
+                             squeeze=False, sharey=True)
+    for ax, factor in zip(axes[0], factors):
+        mine = [r for r in rows if r["factor"] == factor]
+        for label in dict.fromkeys(r["label"] for r in mine):
+            pts = sorted((r["value"], r["success"], r["success_low"], r["success_high"])
+                         for r in mine if r["label"] == label)
+            x, p, low, high = (np.array(v) for v in zip(*pts))
+            ax.plot(x, p, marker="o", label=label)
+            ax.fill_between(x, low, high, alpha=0.15)
+        unit = f" ({units[factor]})" if units.get(factor) else ""
+        ax.set(xlabel=factor + unit, ylim=(-0.02, 1.02))
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("success")
+    axes[0][-1].legend(fontsize=7)
+    fig.tight_layout()
+    return save(fig, out)
+
+
 def trajectory_figure(panels: list[tuple[str, object]], env_config):
     """The paper's trajectory figures: per panel (title, EpisodeStats with paths) the trials
     in 3-D (top row) and seen from above (bottom row), coloured by outcome, with the arena,

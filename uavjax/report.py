@@ -169,3 +169,22 @@ def markdown_tables(cells: dict[tuple[int, str, str], Cell | None]) -> str:
                "bootstrap over training seeds and trials (uavjax.protocol.bootstrap_interval);"
                " with one seed it holds only the trials' noise.")
     return "\n\n".join(out) + "\n"
+
+
+def robustness_table(rows: list[dict], units: dict[str, str]) -> str:
+    """eval.py --robustness: per factor a table, a row per value, a column per run: success %
+    [95 % Wilson interval]."""
+    out = []
+    for factor in dict.fromkeys(r["factor"] for r in rows):
+        mine = [r for r in rows if r["factor"] == factor]
+        labels = list(dict.fromkeys(r["label"] for r in mine))
+        unit = f" ({units[factor]})" if units.get(factor) else ""
+        lines = [f"**{factor}**{unit}", "", "| value | " + " | ".join(labels) + " |",
+                 "|---:|" + "---:|" * len(labels)]
+        for value in dict.fromkeys(r["value"] for r in mine):
+            cells = {r["label"]: r for r in mine if r["value"] == value}
+            lines.append(f"| {value:g} | " + " | ".join(
+                f"{100 * c['success']:.0f} [{100 * c['success_low']:.0f}, "
+                f"{100 * c['success_high']:.0f}]" for c in (cells[lb] for lb in labels)) + " |")
+        out.append("\n".join(lines) + "\n")
+    return "\n".join(out)

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from uavjax.envs import controller, lidar
+from uavjax.envs import controller, faults, lidar
 from uavjax.envs.navigation import UAVNavEnv, wrap_angle
 
 NUM_BEAMS = 1080
@@ -152,13 +152,23 @@ def plan(env: UAVNavEnv, cfg: Bug2Config, pos, yaw, target, ranges, state: Bug2S
 def make_policy(env: UAVNavEnv, cfg: Bug2Config = Bug2Config()):
     """`policy(params, state, carry) -> (actions, carry)` over a batch of env states, in the
     interface of `uavjax.evaluation.make_rollout` (`params` is unused), and its
-    `initial_carry(batch_shape)`."""
+    `initial_carry(batch_shape)`. It meets the env's sensor faults (uavjax.envs.faults) on
+    its own scan and target."""
+    ec = env.config
+    faulty = faults.active(ec)
+    # the observation's stuck beam is this beam of the scan (the same direction)
+    stuck_index = None if ec.stuck_beam is None else ec.stuck_beam * NUM_BEAMS // ec.num_beams
 
     def one(data, info, carry):
         pos = env.position(data)
         yaw = controller.yaw_of(env.quaternion(data))
         ranges = env.scan(data, NUM_BEAMS, env.model(info))  # the env's own obstacles
-        return plan(env, cfg, pos, yaw, info["target"], ranges, carry)
+        target = info["target"]
+        if faulty:  # the env's sensor faults on BUG2's own scan and target
+            ranges, rel = faults.sense(faults.key(info["rng"]), ranges, target - pos,
+                                       info.get("stuck_range"), ec, stuck_index)
+            target = pos + rel
+        return plan(env, cfg, pos, yaw, target, ranges, carry)
 
     def policy(params, state, carry):
         del params

@@ -45,9 +45,11 @@ def label(fields: dict) -> str:
 
 
 def sense(key: jax.Array, ranges: jnp.ndarray, rel_target: jnp.ndarray, stuck: jnp.ndarray,
-          config: EnvConfig) -> tuple[jnp.ndarray, jnp.ndarray]:
+          config: EnvConfig, stuck_index: int | None = None) -> tuple[jnp.ndarray, jnp.ndarray]:
     """(the ranges, the relative target position) as the faulty sensors report them;
-    `stuck` is the stuck beam's frozen reading (ignored without a stuck beam)."""
+    `stuck` is the stuck beam's frozen reading (ignored without a stuck beam), at
+    `stuck_index` of `ranges` (default the observation's `stuck_beam`; BUG2's 1080-beam
+    scan passes the same direction's index)."""
     k_noise, k_drop, k_target = jax.random.split(key, 3)
     out = ranges
     if config.lidar_bias or config.lidar_noise_std:
@@ -60,7 +62,7 @@ def sense(key: jax.Array, ranges: jnp.ndarray, rel_target: jnp.ndarray, stuck: j
         value = config.max_range if config.dropout_reads == "max" else 0.0
         out = jnp.where(dropped, value, out)
     if config.stuck_beam is not None:
-        out = out.at[config.stuck_beam].set(stuck)
+        out = out.at[config.stuck_beam if stuck_index is None else stuck_index].set(stuck)
     if config.target_noise_std:
         rel_target = rel_target + config.target_noise_std * jax.random.normal(k_target, (3,))
     return out.astype(ranges.dtype), rel_target
