@@ -42,11 +42,14 @@ obstacle in the way (the straight line from the start passes within the collisio
 a riser), a diagnostic of how well an agent detours; its outputs' stem ends in -blockedP.
 
 Sensor faults (--lidar-noise-std, --lidar-bias, --beam-dropout, --dropout-reads,
---stuck-beam, --target-noise-std; uavjax.envs.faults) fly one evaluation with a faulty
-observation (BUG2: a faulty scan), on the same trials; the outputs' stem names them.
---robustness flies BUG2 and every --run-dir / --policy against each fault of --factors over
-its grid (eval_modes.ROBUSTNESS), one at a time, and writes robustness.md, results.json
-and robustness.png (default runs/robustness).
+--stuck-beam, --target-noise-std, --velocity-noise-std; uavjax.envs.faults) fly one
+evaluation with faulty sensors (BUG2: a faulty scan), and dynamics ranges (--mass-scale LO
+HI, --motor-scale, --latency, ...; uavjax.envs.dynamics) on other vehicles, on the same
+trials; the outputs' stem names them. --robustness flies BUG2 and every --run-dir /
+--policy against each factor of --factors over its grid (eval_modes.ROBUSTNESS: the faults,
+the vehicle's factors, and "combined", all of the target extremes at once scaled by its
+value), one at a time, and writes robustness.md, results.json and robustness.png (default
+runs/robustness).
 
 --choose flies each kept checkpoint of a run trained with --keep-checkpoints (the last
 --last of them) on a validation set of trials (--seed, default 1: never the protocol's seed 0)
@@ -72,9 +75,13 @@ CHOSEN = "chosen"  # --step chosen (uavjax.eval_modes.CHOSEN)
 # The environment options of an evaluation; every other EnvConfig field is the paper's (and
 # in random worlds the default layout family, from the held-out world ids).
 FAULT_OPTIONS = ("lidar_noise_std", "lidar_bias", "beam_dropout", "dropout_reads",
-                 "stuck_beam", "target_noise_std")  # uavjax.envs.faults.FIELDS
+                 "stuck_beam", "target_noise_std",
+                 "velocity_noise_std")  # uavjax.envs.faults.FIELDS
+DYNAMICS_OPTIONS = ("mass_scale", "inertia_scale", "motor_scale", "rotor_tau", "drag_scale",
+                    "vel_gain_scale", "latency", "wind_sigma_scale",
+                    "com_offset")  # uavjax.envs.dynamics.FIELDS
 ENV_OPTIONS = ("scenario", "task", "wind", "episode_length", "num_pillars", "num_boxes",
-               "blocked_targets", *FAULT_OPTIONS)
+               "blocked_targets", *FAULT_OPTIONS, *DYNAMICS_OPTIONS)
 
 
 def _parser() -> tuple[cli.Parser, list[str]]:
@@ -119,10 +126,13 @@ def _parser() -> tuple[cli.Parser, list[str]]:
                         help="BUG2 and every --run-dir on the same held-out random worlds")
     parser.add_argument("--robustness", action="store_true",
                         help="BUG2 and every --run-dir / --policy against each sensor fault "
-                             "over a grid (one at a time)")
+                             "and vehicle factor over a grid (one at a time)")
     parser.add_argument("--factors", nargs="+", default=None, metavar="FACTOR",
-                        help="--robustness: the faults to sweep (default all: "
-                             "lidar_noise_std lidar_bias beam_dropout target_noise_std)")
+                        help="--robustness: the factors to sweep (default all): "
+                             "lidar_noise_std lidar_bias beam_dropout target_noise_std "
+                             "velocity_noise_std mass_scale inertia_scale com_offset "
+                             "motor_scale rotor_tau drag_scale vel_gain_scale latency "
+                             "wind_sigma_scale combined")
     parser.add_argument("--runs", type=Path, default=None,
                         help="--paper: folder searched for runs (default runs)")
     parser.add_argument("--scenarios", type=int, nargs="+", choices=(1, 2), default=(1, 2),
@@ -207,9 +217,9 @@ def _check(prog: str, args, env: dict) -> str:
     if "blocked_targets" in env and mode != "single":
         cli.fail(prog, "--blocked-targets weights one evaluation's targets: drop --choose, "
                        "--held-out and --paper")
-    if set(FAULT_OPTIONS) & set(env) and mode != "single":
-        cli.fail(prog, "sensor faults go with one evaluation (--robustness sweeps them "
-                       "itself)")
+    if set(FAULT_OPTIONS + DYNAMICS_OPTIONS) & set(env) and mode != "single":
+        cli.fail(prog, "sensor faults and dynamics ranges go with one evaluation "
+                       "(--robustness sweeps them itself)")
     if args.last is not None and mode != "choose":
         cli.fail(prog, "--last goes with --choose")
     if args.runs is not None and mode != "paper":

@@ -39,7 +39,9 @@ def _parser() -> tuple[cli.Parser, list[str]]:
                         help="a named preset on top of the approach's: paper = the paper's "
                              "hyper-parameters (the defaults listed below, without the "
                              "approach's own values); small = the approach's with 64-wide "
-                             "MLP layers (a quick demo)")
+                             "MLP layers (a quick demo); randomised = the approach's on a "
+                             "vehicle and sensors drawn at every reset from the ranges "
+                             "listed below (for a real drone)")
     parser.add_argument("--run-dir", default=None, type=Path,
                         help="where logs and checkpoints go (default runs/<algo>-<net>-...)")
     parser.add_argument("--resume", default=None, metavar="RUN_DIR", type=Path,

@@ -299,21 +299,23 @@ def bench_compare(configs: dict, seeds: int, chunks: int, env=None) -> dict:
 
 def compare_config(prog: str, options: str):
     """The TrainConfig that train.py makes of these options in one string ("--algo sac
-    --tau 0.05"), learning from the first transition; one-line exit 2 on a bad option or
+    --tau 0.05", "--preset randomised"), learning from the first transition; one-line exit 2 on a bad option or
     value."""
     import shlex
 
     from uavjax import launch
-    from uavjax.agents.config import TrainConfig
+    from uavjax.agents.config import PRESETS, TrainConfig
 
     parser = cli.Parser(prog=f"{prog} compare")
+    parser.add_argument("--preset", choices=list(PRESETS))
     names = cli.add_config_arguments(parser, TrainConfig)
     try:
         words = shlex.split(options)
     except ValueError as e:  # an unclosed quote
         cli.fail(prog, f"cannot read the options {options!r}: {e}")
-    given = cli.given_options(parser.parse_args(words), names)
-    return cli.run(prog, launch.new_config, {"learning_starts": 0} | given)
+    args = parser.parse_args(words)
+    given = cli.given_options(args, names)
+    return cli.run(prog, launch.new_config, {"learning_starts": 0} | given, preset=args.preset)
 
 
 def bench_devices(approach: str, seeds: int, num_envs: int, chunks: int) -> list[dict]:

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import uavjax.envs as envs
-from uavjax.agents.config import (APPROACHES, SCHEDULES, TrainConfig, approach_config,
-                                  preset_values)
+from uavjax.agents.config import (APPROACHES, PRESETS, SCHEDULES, TrainConfig,
+                                  approach_config, preset_values)
 from uavjax.agents.learner import make_agent, nstep_targets
 from uavjax.agents.replay import Transition, make_buffer, unroll
 from benchmarks.bench import xla_flops
@@ -436,10 +436,12 @@ def test_preset_values_list_what_each_preset_changes():
     """--help and docs/options.md show each preset's own values beside the defaults."""
     mlp = {"3DNDRL-D": 1, "3DNDRL-S": 1}
     lstm = dict.fromkeys(("3DDC-D", "3DDC-S"))
+    randomised = {f: {"--preset randomised": v} for f, v in PRESETS["randomised"]["env"].items()}
     assert preset_values() == {
         "seq_len": mlp, "burn_in": dict.fromkeys(mlp, 0), "tau": dict.fromkeys(lstm, 0.02),
         "critic_lr": dict.fromkeys(lstm, 1e-3), "preact_bound": {"3DDC-D": 2.0},
-        "schedule": {"3DDC-D": SCHEDULES["near-first"]}, "mlp_hidden": {"--preset small": 64}}
+        "schedule": {"3DDC-D": SCHEDULES["near-first"]}, "mlp_hidden": {"--preset small": 64},
+        **randomised}  # the env fields of a preset by their own names
     small = approach_config("3DDC-S", preset_name="small")
     assert small == approach_config("3DDC-S", mlp_hidden=64)
     assert set(APPROACHES) == {"3DDC-D", "3DDC-S", "3DNDRL-D", "3DNDRL-S"}

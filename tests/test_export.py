@@ -47,7 +47,9 @@ def test_onnx_policy_matches_load_policy(tmp_path, windy2, algo, net):
     assert meta["approach"] == {"lstm": "3DDC-D", "mlp": "3DNDRL-S"}[net]
     assert json.loads(meta["sensor_faults"]) == {  # trained without sensor faults
         "lidar_noise_std": 0.0, "lidar_bias": 0.0, "beam_dropout": 0.0,
-        "dropout_reads": "max", "stuck_beam": None, "target_noise_std": 0.0}
+        "dropout_reads": "max", "stuck_beam": None, "target_noise_std": 0.0,
+        "velocity_noise_std": 0.0}
+    assert json.loads(meta["dynamics_randomisation"]) == {}  # the nominal vehicle
     session = ort.InferenceSession(str(tmp_path / "p.onnx"))
     names = [i.name for i in session.get_inputs()]
     assert names == (["obs", "carry_c", "carry_h"] if net == "lstm" else ["obs"])

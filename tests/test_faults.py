@@ -106,12 +106,17 @@ def test_bad_fault_options_exit_2(capsys):
 def test_eval_offers_every_fault_and_names_its_files(capsys):
     import eval as eval_cli
 
+    from uavjax.envs import dynamics
+
     assert eval_cli.FAULT_OPTIONS == faults.FIELDS  # eval.py offers every fault
+    assert eval_cli.DYNAMICS_OPTIONS == dynamics.FIELDS  # and every vehicle factor
+    assert faults.label({"mass_scale": (1.3, 1.3), "latency": (0, 4),
+                         "motor_scale": (1.0, 1.0)}) == "-mass_scale1.3-latency0-4"
     assert faults.label({"beam_dropout": 0.1, "stuck_beam": 3, "lidar_bias": 0.0,
                          "dropout_reads": "zero"}) == \
         "-beam_dropout0.1-dropout_reads-zero-stuck_beam3"
     assert faults.label({"dropout_reads": "max", "stuck_beam": None}) == ""
-    assert "sensor faults go with one evaluation" in one_line_exit_2(
+    assert "sensor faults and dynamics ranges go with one evaluation" in one_line_exit_2(
         eval_cli.main, ["--paper", "--lidar-noise-std", "0.05"], capsys)
     assert "--factors goes with --robustness" in one_line_exit_2(
         eval_cli.main, ["--approach", "bug2", "--factors", "beam_dropout"], capsys)

@@ -96,7 +96,7 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type,
         hint, optional = base_type(hints[f.name])
         if dataclasses.is_dataclass(hint):
             nested = add_config_arguments(parser, hint, title=f"{hint.__name__} options "
-                                          f"({f.name})")
+                                          f"({f.name})", presets=presets)
             added += [f"{f.name}.{n}" for n in nested]
             continue
         default = (defaults or {}).get(f.name, f.default)
@@ -117,7 +117,9 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type,
                                dest=f.name, help=f"off: {help_text}")
             kw.update(action="store_const", const=True)
         elif typing.get_origin(hint) is tuple:
-            kw.update(type=finite_float, nargs=len(typing.get_args(hint)), metavar="X")
+            whole = typing.get_args(hint)[0] is int
+            kw.update(type=integer if whole else finite_float, nargs=len(typing.get_args(hint)),
+                      metavar="N" if whole else "X")
         elif choices is not None:
             kw.update(choices=choices, type=_choice(choices))
         else:

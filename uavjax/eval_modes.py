@@ -7,7 +7,7 @@
 - `held_out`: BUG2 and runs side by side on the same held-out random worlds;
 - `choose`: each kept checkpoint of a run on a validation set of trials, and the chosen one;
 - `paper`: the paper's sweep, its Tables 1 and 2 over training seeds;
-- `robustness`: BUG2 and runs against each sensor fault over a grid.
+- `robustness`: BUG2 and runs against each sensor fault and vehicle factor over a grid.
 
 Every approach of a setting flies the same seeded trials (uavjax.protocol). Nothing already
 written is replaced unless `overwrite`; bad input raises a one-line UsageError.
@@ -25,7 +25,7 @@ import numpy as np
 import uavjax.envs as envs
 from uavjax import checkpoint, paths, plot, protocol, report, zoo
 from uavjax.agents.config import approach_of
-from uavjax.envs import faults
+from uavjax.envs import dynamics, faults
 from uavjax.errors import UsageError
 from uavjax.policy import Policy, load_policy
 
@@ -270,14 +270,49 @@ def held_out(run_dirs: list[Path], env_fields: dict, opts: Options,
 
 
 # robustness ---------------------------------------------------------------------------------
-# The sensor faults' grids (uavjax.envs.faults): each factor's values, its first the nominal.
+# The robustness grids: each factor's values, its first the nominal. A sensor fault's value
+# is its EnvConfig field's (uavjax.envs.faults); a vehicle factor's v is the range (v, v)
+# of its field (uavjax.envs.dynamics); "combined" f sets every factor of COMBINED at the
+# fraction f of the way from the nominal to its extreme there.
 ROBUSTNESS = {
     "lidar_noise_std": (0.0, 0.02, 0.05, 0.1, 0.2),
     "lidar_bias": (0.0, -0.2, -0.1, 0.1, 0.2),
     "beam_dropout": (0.0, 0.05, 0.1, 0.2, 0.4),
     "target_noise_std": (0.0, 0.1, 0.2, 0.5, 1.0),
+    "velocity_noise_std": (0.0, 0.05, 0.1, 0.2),
+    "mass_scale": (1.0, 0.7, 0.85, 1.15, 1.3),
+    "inertia_scale": (1.0, 0.7, 1.5),
+    "com_offset": (0.0, 0.01, 0.03),
+    "motor_scale": (1.0, 0.9, 0.8, 0.7),
+    "rotor_tau": (0.0, 0.02, 0.05, 0.1),
+    "drag_scale": (1.0, 0.5, 1.5),
+    "vel_gain_scale": (1.0, 0.7, 1.3),
+    "latency": (0, 1, 2, 4, 10),
+    "wind_sigma_scale": (1.0, 2.0, 4.0),
+    "combined": (0.0, 0.5, 1.0),
 }
-UNITS = {"lidar_noise_std": "m", "lidar_bias": "m", "beam_dropout": "", "target_noise_std": "m"}
+COMBINED = {"mass_scale": 1.3, "motor_scale": 0.8, "lidar_noise_std": 0.05,
+            "beam_dropout": 0.1, "latency": 4}
+UNITS = {"lidar_noise_std": "m", "lidar_bias": "m", "beam_dropout": "", "target_noise_std": "m",
+         "velocity_noise_std": "m/s", "com_offset": "m", "rotor_tau": "s",
+         "latency": "x 10 ms", "combined": "of the extremes"}
+
+
+def setting(factor: str, value: float) -> dict:
+    """The EnvConfig fields of one robustness grid point."""
+    if factor == "combined":
+        out = {}
+        for name, extreme in COMBINED.items():
+            nominal = dynamics.RANGES.get(name, (0.0,))[0]
+            out |= setting(name, nominal + value * (extreme - nominal))
+        return out
+    if factor == "latency":
+        return {factor: (round(value), round(value))}
+    if factor in dynamics.RANGES:
+        return {factor: (value, value)}
+    return {factor: value}
+
+
 ROBUSTNESS_OUT = Path("runs") / "robustness"
 
 
@@ -285,7 +320,7 @@ def robustness(run_dirs: list[Path], env_fields: dict, opts: Options,
                factors: tuple[str, ...] | None = None, step: int | str | None = None,
                grid: dict[str, tuple[float, ...]] | None = None) -> list[dict]:
     """BUG2 and every run of `run_dirs` (each seed's, for a group's folder) on the same
-    trials with each sensor fault of `factors` (default all of `grid`, default ROBUSTNESS)
+    trials with each factor of `factors` (default all of `grid`, default ROBUSTNESS)
     swept over its grid, one at a time, the others off; the nominal setting flown once.
     Writes robustness.md, results.json (a row per factor, value and run: success with its
     95 % Wilson interval, collision and time-out rates) and robustness.png (success against
@@ -314,7 +349,7 @@ def robustness(run_dirs: list[Path], env_fields: dict, opts: Options,
             if value == grid[factor][0] and nominal is not None:
                 results = nominal
             else:
-                env = make_env(base | {factor: value})
+                env = make_env(base | setting(factor, value))
                 results = protocol.evaluate_all(env, opts.trials, opts.seed, entries)
                 if value == grid[factor][0]:
                     nominal = results
@@ -339,8 +374,9 @@ def robustness(run_dirs: list[Path], env_fields: dict, opts: Options,
          "rows": [protocol.finite(r) for r in rows]}, indent=1, allow_nan=False))
     table = report.robustness_table(rows, UNITS)
     (out / "robustness.md").write_text(
-        f"Sensor faults, one at a time: scenario {scenario}, {base['task']}, evaluation seed "
-        f"{opts.seed}, {opts.trials} trials per point (the same trials at every point), "
+        f"Sensor faults and vehicle factors, one at a time: scenario {scenario}, "
+        f"{base['task']}, evaluation seed {opts.seed}, {opts.trials} trials per point (the "
+        f"same trials at every point), "
         f"success % [95 % Wilson interval]; `python eval.py --robustness` at commit "
         f"{protocol.commit()}.\n\n" + table)
     print(table)

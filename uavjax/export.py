@@ -12,8 +12,9 @@ converted by jax2onnx with a dynamic batch dimension "batch":
 - outputs: `action` (batch, 3) in [-1, 1] (what `env.step` takes), and for an LSTM actor the
   next carry `next_carry_c`, `next_carry_h`, fed back as the next step's carry.
 
-The observation layout, the action's meaning, the run's approach, the sensor faults it
-trained with (uavjax.envs.faults) and its whole config are in the model's metadata
+The observation layout, the action's meaning, the run's approach, the sensor faults and the
+dynamics ranges it trained with (uavjax.envs.faults, uavjax.envs.dynamics; empty: the
+nominal vehicle) and its whole config are in the model's metadata
 (`metadata_props`). The model's matmuls are float32 also for a run trained with
 `--matmul-dtype bfloat16` (an MLP actor's JAX policy then rounds its matmul operands to
 bfloat16; the two differ by about 1e-3 in the action). Needs the `export` extra:
@@ -39,7 +40,7 @@ def to_onnx(policy):
     import jax2onnx
 
     from uavjax.agents.config import approach_of
-    from uavjax.envs import faults, observation
+    from uavjax.envs import dynamics, faults, observation
 
     carry = policy.initial_carry((1,))
     leaves, treedef = jax.tree.flatten(carry)
@@ -63,6 +64,7 @@ def to_onnx(policy):
         "carry": "zeros at every episode start; next_carry_* fed back" if leaves else "none",
         "sensor_faults": json.dumps({k: getattr(policy.config.env, k)
                                      for k in faults.FIELDS}),
+        "dynamics_randomisation": json.dumps(dynamics.ranges(policy.config.env)),
         "config": json.dumps(policy.config.to_json()),
     }
     for key, value in meta.items():

@@ -78,7 +78,7 @@ def markdown() -> str:
         "",
         "## Environment (`EnvConfig`)",
         "",
-        *_table(EnvConfig, {}),
+        *_table(EnvConfig, preset_values()),
         "",
     ]
     return "\n".join(lines)

@@ -93,8 +93,18 @@ APPROACHES = {
 # Named presets on top of an approach's (train.py --preset NAME; approach_config's
 # preset_name): "paper" keeps only the approach's algorithm and network, the paper's
 # hyper-parameters (the field defaults); "small" makes the networks 64 wide (the LSTM
-# stays 32), for a quick demo on a laptop.
-PRESETS: dict[str, dict[str, Any]] = {"paper": {}, "small": {"mlp_hidden": 64}}
+# stays 32), for a quick demo on a laptop; "randomised" trains on a vehicle and sensors
+# drawn anew at every reset (uavjax.envs.dynamics, uavjax.envs.faults), for a real drone.
+# A preset's "env" entries go on top of the env's defaults, the options' on top of them.
+PRESETS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "small": {"mlp_hidden": 64},
+    "randomised": {"env": {
+        "mass_scale": (0.7, 1.3), "inertia_scale": (0.8, 1.2), "com_offset": 0.01,
+        "motor_scale": (0.8, 1.0), "rotor_tau": (0.0, 0.03), "drag_scale": (0.8, 1.2),
+        "vel_gain_scale": (0.8, 1.2), "latency": (0, 4), "wind_sigma_scale": (0.5, 1.5),
+        "lidar_noise_std": 0.05, "beam_dropout": 0.1, "velocity_noise_std": 0.02}},
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -364,7 +374,12 @@ def approach_config(approach: str | None = None, /, preset_name: str | None = No
         if approach is not None and name in fields and fields[name] != values[name]:
             raise UsageError(f"{approach} is {values['algo']} with an {values['net']} actor, "
                              f"not {name} {fields[name]!r}")
-    return from_dict(TrainConfig, values | fields)
+    merged = values | fields
+    if "env" in values and "env" in fields:  # the options' env fields on the preset's
+        env = fields["env"]
+        merged["env"] = values["env"] | (to_dict(env) if dataclasses.is_dataclass(env)
+                                         else env)
+    return from_dict(TrainConfig, merged)
 
 
 def preset_values() -> dict[str, dict[str, Any]]:
@@ -379,7 +394,8 @@ def preset_values() -> dict[str, dict[str, Any]]:
                 out.setdefault(field, {})[approach] = value
     for name, fields in PRESETS.items():
         for field, value in fields.items():
-            out.setdefault(field, {})[f"--preset {name}"] = value
+            for f, v in (value.items() if field == "env" else [(field, value)]):
+                out.setdefault(f, {})[f"--preset {name}"] = v
     return out
 
 

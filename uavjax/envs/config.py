@@ -66,6 +66,34 @@ class EnvConfig:
                                     "episode's start (none: off)")
     target_noise_std: float = option(0.0, "Gaussian noise on the observed target position "
                                      "relative to the vehicle, std per axis in m (0: off)")
+    velocity_noise_std: float = option(0.0, "Gaussian noise on the velocity estimate that "
+                                       "the flight controller feeds back, std per axis in "
+                                       "m/s, drawn every physics step (0: off)")
+
+    # Dynamics randomisation (uavjax.envs.dynamics): every env draws its vehicle at every
+    # reset, uniformly from each range [lo, hi]; the off values give the nominal vehicle.
+    mass_scale: tuple[float, float] = option((1.0, 1.0), "range of the vehicle's mass "
+                                             "scale, its inertia scaled with it")
+    inertia_scale: tuple[float, float] = option((1.0, 1.0), "range of a further scale of "
+                                                "the vehicle's inertia alone")
+    com_offset: float = option(0.0, "centre-of-mass offset from the body frame, uniform in "
+                               "[-c, c] per axis, in m (0: off)")
+    motor_scale: tuple[float, float] = option((1.0, 1.0), "range of the motor constant's "
+                                              "scale: thrust per unit command, so the "
+                                              "maximum thrust scales with it")
+    rotor_tau: tuple[float, float] = option((0.0, 0.0), "range of the rotors' time constant "
+                                            "in s: each rotor's thrust follows its command "
+                                            "through a first-order lag (0: none)")
+    drag_scale: tuple[float, float] = option((1.0, 1.0), "range of the scale of the linear "
+                                             "drag (wind_drag)")
+    vel_gain_scale: tuple[float, float] = option((1.0, 1.0), "range of the scale of the "
+                                                 "velocity loop's gain (vel_gain)")
+    latency: tuple[int, int] = option((0, 0), "range of the action latency in physics steps "
+                                      "(at most one control period): the new set-point "
+                                      "applies that many steps after the observation it "
+                                      "answers")
+    wind_sigma_scale: tuple[float, float] = option((1.0, 1.0), "range of the scale of the "
+                                                   "wind's sigma (wind_sigma)")
 
     # Reward and termination.
     arrival_radius: float = option(0.5, "arrival when the 3-D distance to the target is below "
@@ -149,7 +177,8 @@ class EnvConfig:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 fail(f"{name} must be a positive number, got {value!r}")
         for name in ("wind_theta", "wind_sigma", "wind_max", "collision_range",
-                     "lidar_noise_std", "target_noise_std"):
+                     "lidar_noise_std", "target_noise_std", "velocity_noise_std",
+                     "com_offset"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 fail(f"{name} must be a non-negative number, got {value!r}")
@@ -208,6 +237,23 @@ class EnvConfig:
                 isinstance(self.stuck_beam, int) and 0 <= self.stuck_beam < self.num_beams):
             fail(f"stuck_beam must be a beam index in [0, {self.num_beams}) or none, got "
                  f"{self.stuck_beam!r}")
+        for name in ("mass_scale", "inertia_scale", "motor_scale", "drag_scale",
+                     "vel_gain_scale", "wind_sigma_scale", "rotor_tau", "latency"):
+            lo, hi = _pair(getattr(self, name), name, fail)
+            if name == "latency":
+                if not (isinstance(lo, int) and isinstance(hi, int)
+                        and 0 <= lo <= hi <= self.substeps):
+                    fail(f"latency must be whole physics steps 0 <= lo <= hi <= "
+                         f"{self.substeps} (one control period), got {self.latency!r}")
+            elif name == "rotor_tau":
+                if not 0 <= lo <= hi <= 1:
+                    fail(f"rotor_tau must be a range 0 <= lo <= hi <= 1 s, got "
+                         f"{self.rotor_tau!r}")
+            elif not 0 < lo <= hi:
+                fail(f"{name} must be a range of scales 0 < lo <= hi, got "
+                     f"{getattr(self, name)!r}")
+        if self.com_offset > 0.1:
+            fail(f"com_offset must be at most 0.1 m, got {self.com_offset!r}")
         if not 0 <= self.obstacle_clearance <= 3.0:
             fail(f"obstacle_clearance must be in [0, 3] m, got {self.obstacle_clearance!r}")
 
@@ -222,6 +268,15 @@ class EnvConfig:
         if self.episode_length is not None:
             return self.episode_length
         return 500 * self.nav_targets if self.task == "nav" else 2000
+
+
+def _pair(value, name: str, fail) -> tuple:
+    """(lo, hi) of a range field; anything but two finite numbers fails."""
+    if not (isinstance(value, (tuple, list)) and len(value) == 2 and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            for v in value)):
+        fail(f"{name} must be a range of two numbers lo hi, got {value!r}")
+    return tuple(value)
 
 
 def make_config(scenario: int | str = 2, task: str = "nav", wind: bool = True,

@@ -1,5 +1,5 @@
-"""Sensor faults: what the agent's observation gets wrong about the world (EnvConfig's
-"sensor faults" fields, all off by default).
+"""Sensor faults: what the agent's observation and the flight controller's velocity
+estimate get wrong about the world (EnvConfig's "sensor faults" fields, all off by default).
 
 The env computes its physics, collisions, arrivals and rewards from the true lidar ranges and
 the true target; only the observation passes through `sense`, which in order adds the range
@@ -7,8 +7,10 @@ bias and Gaussian range noise (clipped to [0, max_range]), drops beams (each bea
 control step, with probability `beam_dropout`, reading max range or zero), freezes the stuck
 beam at what it read at the episode's start, and adds Gaussian noise to the target's
 position relative to the vehicle (per axis, m) before its heading, elevation and distance
-are computed. The faults draw from a stream of their own, so that a seed's wind and targets
-are the nominal env's; with every fault off the env is the nominal env bit for bit.
+are computed. The velocity estimate that the flight controller feeds back at every physics
+step gets Gaussian noise of velocity_noise_std per axis (UAVNavEnv.physics). The faults draw
+from a stream of their own, so that a seed's wind and targets are the nominal env's; with
+every fault off the env is the nominal env bit for bit.
 """
 
 from __future__ import annotations
@@ -16,10 +18,11 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from uavjax.envs import dynamics
 from uavjax.envs.config import EnvConfig
 
 FIELDS = ("lidar_noise_std", "lidar_bias", "beam_dropout", "dropout_reads", "stuck_beam",
-          "target_noise_std")  # EnvConfig's
+          "target_noise_std", "velocity_noise_std")  # EnvConfig's
 STREAM = 0x5EED_FA17  # the faults' own random stream, folded out of the env's
 
 
@@ -30,18 +33,28 @@ def key(rng: jax.Array) -> jax.Array:
 
 
 def active(config: EnvConfig) -> bool:
-    """Whether any sensor fault is on."""
+    """Whether any fault of the observation is on (velocity_noise_std acts in the
+    physics)."""
     return bool(config.lidar_noise_std or config.lidar_bias or config.beam_dropout
                 or config.stuck_beam is not None or config.target_noise_std)
 
 
 def label(fields: dict) -> str:
-    """The sensor faults set in `fields` (EnvConfig fields) as a file-name suffix, e.g.
-    "-beam_dropout0.1-stuck_beam3"; empty where none is set."""
-    set_ = {k: fields[k] for k in FIELDS if fields.get(k) not in (None, 0, 0.0)
-            and not (k == "dropout_reads" and fields[k] == "max")}
-    return "".join(f"-{k}{v:g}" if not isinstance(v, str) else f"-{k}-{v}"
-                   for k, v in set_.items())
+    """The sensor faults and dynamics ranges (uavjax.envs.dynamics) set in `fields`
+    (EnvConfig fields) as a file-name suffix, e.g. "-beam_dropout0.1-stuck_beam3" or
+    "-mass_scale1.3-latency0-4"; empty where none is set."""
+    def shown(k, v):
+        if isinstance(v, str):
+            return f"-{k}-{v}"
+        if isinstance(v, (tuple, list)):
+            return f"-{k}{v[0]:g}" + (f"-{v[1]:g}" if v[1] != v[0] else "")
+        return f"-{k}{v:g}"
+
+    set_ = {k: fields[k] for k in FIELDS + dynamics.FIELDS
+            if fields.get(k) not in (None, 0, 0.0)
+            and not (k == "dropout_reads" and fields[k] == "max")
+            and not (k in dynamics.RANGES and tuple(fields[k]) == dynamics.RANGES[k])}
+    return "".join(shown(k, v) for k, v in set_.items())
 
 
 def sense(key: jax.Array, ranges: jnp.ndarray, rel_target: jnp.ndarray, stuck: jnp.ndarray,

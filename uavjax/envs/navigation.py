@@ -17,7 +17,7 @@ from brax.envs import base as brax_base
 from flax import struct
 from mujoco import mjx
 
-from uavjax.envs import controller, faults, lidar, observation, scene, wind, worlds
+from uavjax.envs import controller, dynamics, faults, lidar, observation, scene, wind, worlds
 from uavjax.envs.config import RISER_CENTRES, WAYPOINTS, EnvConfig
 
 # Candidates drawn per rejection-sampled target; P(all rejected) < 1e-17.
@@ -74,6 +74,7 @@ class UAVNavEnv(brax_base.Env):
         self._num_targets = (config.nav_targets if config.task == "nav"
                              else len(WAYPOINTS[config.scenario]))
         self._data0 = mjx.make_data(self._mjx_model)
+        self._randomised = dynamics.active(config)
 
     # brax Env interface -------------------------------------------------------------------
     @property
@@ -118,12 +119,28 @@ class UAVNavEnv(brax_base.Env):
 
     def model(self, info: dict) -> mjx.Model:
         """The MJX model of one env: in a random world, with that env's obstacle layout
-        (`info["layout"]`, uavjax.envs.worlds) in its geom_pos and geom_size."""
-        if not self._random:
-            return self._mjx_model
-        pos, size = worlds.model_fields(info["layout"], self._mjx_model.geom_pos,
-                                        self._mjx_model.geom_size, self._slots)
-        return self._mjx_model.replace(geom_pos=pos, geom_size=size)
+        (`info["layout"]`, uavjax.envs.worlds) in its geom_pos and geom_size; under
+        dynamics randomisation, with that env's vehicle (`info["vehicle"]`,
+        uavjax.envs.dynamics)."""
+        model = self._mjx_model
+        if self._random:
+            pos, size = worlds.model_fields(info["layout"], model.geom_pos, model.geom_size,
+                                            self._slots)
+            model = model.replace(geom_pos=pos, geom_size=size)
+        if "vehicle" in info:
+            model = dynamics.model(model, info["vehicle"], self._body)
+        return model
+
+    def controller(self, info: dict) -> controller.ControllerParams:
+        """The flight controller of one env: `controller_params`, or under dynamics
+        randomisation that of its vehicle (uavjax.envs.dynamics.controller)."""
+        if "vehicle" not in info:
+            return self._ctrl
+        return dynamics.controller(self._ctrl, info["vehicle"])
+
+    def _wind_sigma(self, info: dict):
+        sigma = self.config.wind_sigma
+        return sigma * info["vehicle"]["wind_sigma_scale"] if "vehicle" in info else sigma
 
     # Vehicle state ------------------------------------------------------------------------
     def position(self, data: mjx.Data) -> jnp.ndarray:
@@ -154,8 +171,10 @@ class UAVNavEnv(brax_base.Env):
     # Reset --------------------------------------------------------------------------------
     def reset(self, rng: jax.Array) -> State:
         cfg = self.config
-        rng, k_start, k_target, k_wind = jax.random.split(rng, 4)
         info = {}
+        if self._randomised:  # (its own stream: the wind and targets as without it)
+            info["vehicle"] = dynamics.draw(rng, cfg)
+        rng, k_start, k_target, k_wind = jax.random.split(rng, 4)
         layout = None
         if self._random:  # the world first: the start and the targets keep clear of it
             rng, k_world = jax.random.split(rng)
@@ -179,10 +198,15 @@ class UAVNavEnv(brax_base.Env):
         qpos = self._data0.qpos.at[self._qadr:self._qadr + 3].set(start)
         qpos = qpos.at[self._qadr + 3:self._qadr + 7].set(quat)
         model = self.model(info)
-        data = mjx.kinematics(model, self._data0.replace(qpos=qpos))
-        w = (wind.initial(k_wind, cfg.wind_theta, cfg.wind_sigma, cfg.wind_max)
+        data0 = self._data0.replace(qpos=qpos)
+        if cfg.rotor_tau[1] > 0:  # the rotors start at hover thrust
+            data0 = data0.replace(ctrl=dynamics.hover_ctrl(self.controller(info)))
+        data = mjx.kinematics(model, data0)
+        w = (wind.initial(k_wind, cfg.wind_theta, self._wind_sigma(info), cfg.wind_max)
              if cfg.wind else jnp.zeros(3))
         prev_action = jnp.zeros(3)
+        if cfg.latency[1] > 0:  # the set-point flown before the first command: hover
+            info["setpoint"] = jnp.concatenate([jnp.zeros(3), jnp.stack([yaw, 0.0])])
         ranges = self.scan(data, model=model)
         if faults.active(cfg):
             k_fault = faults.key(rng)
@@ -284,26 +308,49 @@ class UAVNavEnv(brax_base.Env):
         yaw_rate: jnp.ndarray,
         air: jnp.ndarray,
         model: mjx.Model | None = None,
+        info: dict | None = None,
     ) -> mjx.Data:
         """One control period: `substeps` of controller + drag + `mjx.step`.
 
         The yaw set-point at physics step k (1-based) is yaw_sp + k dt yaw_rate; `air` is
-        the wind velocity, constant over the period; `model` the env's (`self.model`).
+        the wind velocity, constant over the period; `model` the env's (`self.model`);
+        `info` the env's state info, which carries its vehicle under dynamics
+        randomisation (uavjax.envs.dynamics: its controller, drag, rotor lag and latency,
+        with the set-point it flew last) and the key of the velocity estimate's noise.
         """
-        cfg, p, body = self.config, self._ctrl, self._body
+        cfg, body = self.config, self._body
+        info = {} if info is None else info
+        p = self.controller(info)
         model = self._mjx_model if model is None else model
-        times = cfg.physics_dt * jnp.arange(1, cfg.substeps + 1, dtype=jnp.float32)
+        vehicle = info.get("vehicle")
+        drag_coeff = cfg.wind_drag * (1.0 if vehicle is None else vehicle["drag_scale"])
+        steps = jnp.arange(1, cfg.substeps + 1, dtype=jnp.int32)
+        times = cfg.physics_dt * steps.astype(jnp.float32)
+        noise = cfg.velocity_noise_std
+        keys = (jax.random.split(jax.random.fold_in(faults.key(info["rng"]), 1), cfg.substeps)
+                if noise else steps)
+        delayed = cfg.latency[1] > 0
 
-        def substep(d: mjx.Data, t: jnp.ndarray) -> tuple[mjx.Data, None]:
+        def substep(d: mjx.Data, xs) -> tuple[mjx.Data, None]:
+            step, t, key = xs
             vel = self.velocity(d)
             ang_vel = d.qvel[self._dadr + 3:self._dadr + 6]
-            ctrl = controller.rotor_thrusts(p, self.quaternion(d), vel, ang_vel, vel_sp,
-                                            yaw_sp + yaw_rate * t, yaw_rate)
-            drag = wind.drag_force(air, vel, cfg.wind_drag)
+            if delayed:
+                v_sp, y_sp, y_rate = dynamics.setpoints(
+                    (vel_sp, yaw_sp, yaw_rate), info["setpoint"], vehicle["latency"], step,
+                    cfg.physics_dt)
+            else:
+                v_sp, y_sp, y_rate = vel_sp, yaw_sp + yaw_rate * t, yaw_rate
+            sensed = vel + noise * jax.random.normal(key, (3,)) if noise else vel
+            ctrl = controller.rotor_thrusts(p, self.quaternion(d), sensed, ang_vel, v_sp,
+                                            y_sp, y_rate)
+            if cfg.rotor_tau[1] > 0:
+                ctrl = dynamics.lag(d.ctrl, ctrl, vehicle["rotor_tau"], cfg.physics_dt)
+            drag = wind.drag_force(air, vel, drag_coeff)
             xfrc = d.xfrc_applied.at[body, :3].set(drag)
             return mjx.step(model, d.replace(ctrl=ctrl, xfrc_applied=xfrc)), None
 
-        data, _ = jax.lax.scan(substep, data, times)
+        data, _ = jax.lax.scan(substep, data, (steps, times, keys))
         return data
 
     def step(self, state: State, action: jax.Array) -> State:
@@ -311,7 +358,11 @@ class UAVNavEnv(brax_base.Env):
         cmd = self.command(action)
         data = state.pipeline_state
         model = self.model(info)
-        data = self.physics(data, *self.setpoint(data, cmd), info["wind"], model)
+        setpoint = self.setpoint(data, cmd)
+        data = self.physics(data, *setpoint, info["wind"], model, info)
+        if cfg.latency[1] > 0:
+            info = {**info, "setpoint": dynamics.carried(
+                setpoint, info["vehicle"]["latency"], cfg.ctrl_dt, cfg.physics_dt)}
 
         chained = cfg.task == "nav" and self._num_targets > 1
         if chained:
@@ -320,8 +371,8 @@ class UAVNavEnv(brax_base.Env):
             rng, k_wind = jax.random.split(info["rng"])
         air = info["wind"]
         if cfg.wind:
-            air = wind.ou_step(air, k_wind, cfg.ctrl_dt, cfg.wind_theta, cfg.wind_sigma,
-                               cfg.wind_max)
+            air = wind.ou_step(air, k_wind, cfg.ctrl_dt, cfg.wind_theta,
+                               self._wind_sigma(info), cfg.wind_max)
 
         ranges = self.scan(data, model=model)
         pos = self.position(data)

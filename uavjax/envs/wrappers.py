@@ -58,6 +58,34 @@ class AutoResetWrapper(Wrapper):
         )
 
 
+class RandomizedVmapWrapper(Wrapper):
+    """brax's DomainRandomizationVmapWrapper for uavjax: `randomization_fn(mjx_model)`
+    returns a batched model and its in_axes (brax's contract), drawn once when wrapped;
+    env i resets and steps with model i. The flight controller keeps the nominal model's
+    constants; uavjax's own ranges (uavjax.envs.dynamics) draw per reset instead."""
+
+    def __init__(self, env: Env, randomization_fn: Callable):
+        super().__init__(env)
+        self._models, self._in_axes = randomization_fn(env.unwrapped.mjx_model)
+
+    def _with(self, fn: Callable, model, *args):
+        base = self.env.unwrapped
+        nominal = base._mjx_model
+        base._mjx_model = model
+        try:
+            return fn(*args)
+        finally:
+            base._mjx_model = nominal
+
+    def reset(self, rng: jax.Array) -> State:
+        return jax.vmap(lambda m, k: self._with(self.env.reset, m, k),
+                        in_axes=(self._in_axes, 0))(self._models, rng)
+
+    def step(self, state: State, action: jax.Array) -> State:
+        return jax.vmap(lambda m, s, a: self._with(self.env.step, m, s, a),
+                        in_axes=(self._in_axes, 0, 0))(self._models, state, action)
+
+
 def wrap_for_training(
     env: Env,
     episode_length: int | None = None,
@@ -68,15 +96,16 @@ def wrap_for_training(
 
     `reset` takes a batch of keys (num_envs, 2). The signature matches brax's
     `envs.training.wrap`, so it can be passed as `wrap_env_fn` to brax's training agents.
-    `episode_length` defaults to the task's time limit.
+    `episode_length` defaults to the task's time limit; `randomization_fn` (brax's: a
+    batched model and its in_axes from the model) gives each env a model of its own
+    (`RandomizedVmapWrapper`).
     """
-    if randomization_fn is not None:
-        raise ValueError("domain randomisation is not supported by uavjax environments")
     if episode_length is None:
         episode_length = env.episode_length
     if episode_length <= 0:
         raise ValueError(f"episode_length must be positive, got {episode_length}")
-    env = VmapWrapper(env)
+    env = (VmapWrapper(env) if randomization_fn is None
+           else RandomizedVmapWrapper(env, randomization_fn))
     env = EpisodeWrapper(env, episode_length, action_repeat)
     return AutoResetWrapper(env)
 
