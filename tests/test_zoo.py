@@ -16,6 +16,10 @@ from uavjax import checkpoint, export, training, zoo
 from uavjax.agents.config import TrainConfig
 
 SHIPPED = zoo.names()
+# The guard flies one shipped agent per approach (each its own program to compile; the
+# others share their code paths): the first of each in the manifest. `python -m
+# uavjax.zoo check` flies every one on all its settings.
+GUARDED = list({zoo.entry(n)["approach"]: n for n in reversed(SHIPPED)}.values())[::-1]
 KEYS = {"approach", "algo", "net", "scenario", "task", "worlds", "command", "seed",
         "transitions", "commit", "cpu", "config", "files", "evaluations"}
 # What a shipped agent may lose on another CPU (XLA rounds its kernels differently there)
@@ -120,8 +124,8 @@ def test_each_shipped_onnx_model_acts_as_its_jax_policy(name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", SHIPPED)
-def test_each_shipped_agent_still_flies(name, tmp_path):
+@pytest.mark.parametrize("name", GUARDED)
+def test_each_shipped_approach_still_flies(name, tmp_path):
     """The regression guard: `eval.py --policy NAME` on the manifest's guard trials (the
     first of the protocol's) succeeds at least as often as the manifest says, less
     GUARD_MARGIN. Fails where the env, the observation layout, the controller or the loader
