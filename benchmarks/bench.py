@@ -299,8 +299,8 @@ def bench_compare(configs: dict, seeds: int, chunks: int, env=None) -> dict:
 
 def compare_config(prog: str, options: str):
     """The TrainConfig that train.py makes of these options in one string ("--algo sac
-    --tau 0.05", "--preset randomised"), learning from the first transition; one-line exit 2 on a bad option or
-    value."""
+    --tau 0.05", "--preset randomised"), learning from the first transition; one-line exit
+    2 on a bad option or value."""
     import shlex
 
     from uavjax import launch

@@ -4,8 +4,9 @@ Pure `reset(rng) -> State` and `step(state, action) -> State` (brax's `Env` inte
 the style of mujoco_playground's `MjxEnv`). One control step: scale the action to a velocity
 and yaw set-point, run `substeps` physics steps of `mjx.step` under the
 low-level controller and the wind drag (`lax.scan`), advance the OU wind, scan the lidar,
-then reward and termination (docs/design.md has the numbers). Time limits, vectorisation
-and auto-reset are wrappers (`uavjax.envs.wrappers`).
+then reward and termination (docs/design.md has the numbers). Under dynamics randomisation
+each env flies the vehicle it drew at its reset (`uavjax.envs.dynamics`). Time limits,
+vectorisation and auto-reset are wrappers (`uavjax.envs.wrappers`).
 """
 
 from __future__ import annotations
