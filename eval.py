@@ -72,16 +72,19 @@ from uavjax import cli
 
 BUG2_NAMES = ("bug2", "3DBUG2")
 CHOSEN = "chosen"  # --step chosen (uavjax.eval_modes.CHOSEN)
-# The environment options of an evaluation; every other EnvConfig field is the paper's (and
-# in random worlds the default layout family, from the held-out world ids).
-FAULT_OPTIONS = ("lidar_noise_std", "lidar_bias", "beam_dropout", "dropout_reads",
-                 "stuck_beam", "target_noise_std",
-                 "velocity_noise_std")  # uavjax.envs.faults.FIELDS
-DYNAMICS_OPTIONS = ("mass_scale", "inertia_scale", "motor_scale", "rotor_tau", "drag_scale",
-                    "vel_gain_scale", "latency", "wind_sigma_scale",
-                    "com_offset")  # uavjax.envs.dynamics.FIELDS
+# The environment options of an evaluation, with the sensor faults and the dynamics ranges
+# (`_varied`); every other EnvConfig field is the paper's (and in random worlds the default
+# layout family, from the held-out world ids).
 ENV_OPTIONS = ("scenario", "task", "wind", "episode_length", "num_pillars", "num_boxes",
-               "blocked_targets", *FAULT_OPTIONS, *DYNAMICS_OPTIONS)
+               "blocked_targets")
+
+
+def _varied() -> tuple[str, ...]:
+    """The EnvConfig fields of the sensor faults and the dynamics ranges (uavjax.envs.faults,
+    uavjax.envs.dynamics): options of one evaluation, which --robustness sweeps itself."""
+    from uavjax.envs import dynamics, faults
+
+    return faults.FIELDS + dynamics.FIELDS
 
 
 def _parser() -> tuple[cli.Parser, list[str]]:
@@ -139,10 +142,11 @@ def _parser() -> tuple[cli.Parser, list[str]]:
                         help="--paper: scenarios to sweep (default 1 2)")
     parser.add_argument("--tasks", nargs="+", choices=("nav", "waypoint"),
                         default=("nav", "waypoint"), help="--paper: tasks (default both)")
+    offered = ENV_OPTIONS + _varied()
     env_options = cli.add_config_arguments(
-        parser, EnvConfig, only=ENV_OPTIONS, title="environment (unset: the run's scenario, "
+        parser, EnvConfig, only=offered, title="environment (unset: the run's scenario, "
         "or 2 for BUG2; nav; wind on; the task's time limit)",
-        defaults=dict.fromkeys(ENV_OPTIONS))
+        defaults=dict.fromkeys(offered))
     return parser, env_options
 
 
@@ -217,7 +221,7 @@ def _check(prog: str, args, env: dict) -> str:
     if "blocked_targets" in env and mode != "single":
         cli.fail(prog, "--blocked-targets weights one evaluation's targets: drop --choose, "
                        "--held-out and --paper")
-    if set(FAULT_OPTIONS + DYNAMICS_OPTIONS) & set(env) and mode != "single":
+    if set(_varied()) & set(env) and mode != "single":
         cli.fail(prog, "sensor faults and dynamics ranges go with one evaluation "
                        "(--robustness sweeps them itself)")
     if args.last is not None and mode != "choose":

@@ -108,8 +108,9 @@ def test_eval_offers_every_fault_and_names_its_files(capsys):
 
     from uavjax.envs import dynamics
 
-    assert eval_cli.FAULT_OPTIONS == faults.FIELDS  # eval.py offers every fault
-    assert eval_cli.DYNAMICS_OPTIONS == dynamics.FIELDS  # and every vehicle factor
+    _, offered = eval_cli._parser()
+    assert set(faults.FIELDS) <= {n.split(".")[-1] for n in offered}  # every fault
+    assert set(dynamics.FIELDS) <= {n.split(".")[-1] for n in offered}  # every vehicle factor
     assert faults.label({"mass_scale": (1.3, 1.3), "latency": (0, 4),
                          "motor_scale": (1.0, 1.0)}) == "-mass_scale1.3-latency0-4"
     assert faults.label({"beam_dropout": 0.1, "stuck_beam": 3, "lidar_bias": 0.0,

@@ -341,7 +341,6 @@ def robustness(run_dirs: list[Path], env_fields: dict, opts: Options,
     base = {"task": "nav"} | env_fields | {"scenario": scenario}
     if scenario == "random":
         base["held_out_worlds"] = True
-    flown: dict[tuple[str, float], list[protocol.Result]] = {}
     nominal = None
     rows = []
     for factor in factors:
@@ -353,7 +352,6 @@ def robustness(run_dirs: list[Path], env_fields: dict, opts: Options,
                 results = protocol.evaluate_all(env, opts.trials, opts.seed, entries)
                 if value == grid[factor][0]:
                     nominal = results
-            flown[factor, value] = results
             for r in results:
                 m = r.metrics
                 low, high = plot.wilson_interval(np.array([m["success"]]),
