@@ -29,9 +29,10 @@ from uavjax.agents.config import TrainConfig  # noqa: E402
 
 # pytest-xdist (--dist loadfile) hands each worker whole files in collection order; started
 # last, the longest files leave the other worker idle. These run first, longest first (by
-# the full suite's per-file times of 2026-12-18), the rest in their usual order.
-LONGEST_FIRST = ["test_training.py", "test_seeds.py", "test_sharding.py", "test_eval.py",
-                 "test_brax_sac.py"]
+# the full suite's per-file times of 2026-12-22), the rest in their usual order.
+LONGEST_FIRST = ["test_training.py", "test_sharding.py", "test_dynamics.py", "test_seeds.py",
+                 "test_eval.py", "test_zoo.py", "test_faults.py", "test_env.py",
+                 "test_worlds.py", "test_agents.py", "test_video.py"]
 
 
 def pytest_collection_modifyitems(items):

@@ -19,28 +19,38 @@ def max_diff(a, b) -> float:
                if np.size(x) else 0.0 for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
 
 
+def joined(parts, axis=0):
+    """Per-seed results (each with a seed axis of one) joined on that axis."""
+    return jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs], axis), *parts)
+
+
 def compare(seeds, env, cfg, chunks, evaluate=True):
+    """`seeds` trained on two devices against each seed alone on one (a group's seed k is
+    its one-seed run: tests/test_seeds.py), so that every reference is the one program
+    that the parent process and "port" compile too."""
     # train()'s own trainers: train_and_resume compiles nothing again
     one = training.shared_trainer(cfg, env, devices=1)
     two = training.shared_trainer(cfg, env, devices=2)
-    a, b = one.init(seeds), two.init(seeds)
-    report = {"init": max_diff(a, b), "split_axis": sharding.split_axis(two.mesh, len(seeds),
-                                                                         cfg.num_envs)}
+    a, b = [one.init([s]) for s in seeds], two.init(seeds)
+    report = {"init": max_diff(joined(a), b), "split_axis": sharding.split_axis(
+        two.mesh, len(seeds), cfg.num_envs)}
     shards = {len(x.sharding.device_set) for x in jax.tree.leaves(b.env_state) if x.size}
     report["env_state_devices"] = sorted(shards)
     report["obs_shard_shape"] = list(b.env_state.obs.addressable_shards[0].data.shape)
     for _ in range(chunks):
-        a, out_a = one.chunk(a)
+        a, out_a = zip(*[one.chunk(x) for x in a])
         b, out_b = two.chunk(b)
-    report["params"] = max_diff(a.params, b.params)
-    report["params_scale"] = max(float(np.max(np.abs(x))) for x in jax.tree.leaves(a.params))
-    report["obs"] = max_diff(a.env_state.obs, b.env_state.obs)
-    report["done_equal"] = bool(np.array_equal(out_a["done"], out_b["done"]))
-    report["learned"] = float(out_a["learned"])
+    params = joined([x.params for x in a])
+    report["params"] = max_diff(params, b.params)
+    report["params_scale"] = max(float(np.max(np.abs(x))) for x in jax.tree.leaves(params))
+    report["obs"] = max_diff(joined([x.env_state.obs for x in a]), b.env_state.obs)
+    done = joined([o["done"] for o in out_a], axis=1)  # (steps, seeds, envs)
+    report["done_equal"] = bool(np.array_equal(done, out_b["done"]))
+    report["learned"] = float(out_a[0]["learned"])
     report["sharded_after"] = len(b.env_state.obs.sharding.device_set)
     if not evaluate:
         return report
-    ev_a = one.evaluate(a.params.actor, one.eval_keys(seeds))
+    ev_a = joined([one.evaluate(x.params.actor, one.eval_keys([s])) for x, s in zip(a, seeds)])
     ev_b = two.evaluate(b.params.actor, two.eval_keys(seeds))
     report["eval_return"] = max_diff(ev_a.ret, ev_b.ret)
     report["eval_success_equal"] = bool(np.array_equal(ev_a.success, ev_b.success))
