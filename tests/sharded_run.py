@@ -19,9 +19,9 @@ def max_diff(a, b) -> float:
                if np.size(x) else 0.0 for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
 
 
-def joined(parts, axis=0):
-    """Per-seed results (each with a seed axis of one) joined on that axis."""
-    return jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs], axis), *parts)
+def joined(parts):
+    """Per-seed states or evaluations (each with a seed axis of one) as one of all seeds."""
+    return training.stack_states([training.seed_state(x, 0) for x in parts])
 
 
 def compare(seeds, env, cfg, chunks, evaluate=True):
@@ -44,7 +44,7 @@ def compare(seeds, env, cfg, chunks, evaluate=True):
     report["params"] = max_diff(params, b.params)
     report["params_scale"] = max(float(np.max(np.abs(x))) for x in jax.tree.leaves(params))
     report["obs"] = max_diff(joined([x.env_state.obs for x in a]), b.env_state.obs)
-    done = joined([o["done"] for o in out_a], axis=1)  # (steps, seeds, envs)
+    done = np.concatenate([o["done"] for o in out_a], axis=1)  # (steps, seeds, envs)
     report["done_equal"] = bool(np.array_equal(done, out_b["done"]))
     report["learned"] = float(out_a[0]["learned"])
     report["sharded_after"] = len(b.env_state.obs.sharding.device_set)

@@ -19,7 +19,10 @@ SHIPPED = zoo.names()
 # The guard flies one shipped agent per approach (each its own program to compile; the
 # others share their code paths): the first of each in the manifest. `python -m
 # uavjax.zoo check` flies every one on all its settings.
-GUARDED = list({zoo.entry(n)["approach"]: n for n in reversed(SHIPPED)}.values())[::-1]
+FIRST_OF_APPROACH: dict[str, str] = {}
+for _name in SHIPPED:
+    FIRST_OF_APPROACH.setdefault(zoo.entry(_name)["approach"], _name)
+GUARDED = list(FIRST_OF_APPROACH.values())
 KEYS = {"approach", "algo", "net", "scenario", "task", "worlds", "command", "seed",
         "transitions", "commit", "cpu", "config", "files", "evaluations"}
 # What a shipped agent may lose on another CPU (XLA rounds its kernels differently there)
