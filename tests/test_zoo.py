@@ -4,6 +4,7 @@ manifest's hashes, load in JAX and onnxruntime alike, and fly (the regression gu
 
 import dataclasses
 import json
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -93,6 +94,29 @@ def test_init_from_a_shipped_agent_starts_from_its_actor_and_fresh_critics(tmp_p
                  uavjax.load_policy("3DDC-D-s1").params)
 
 
+def test_rebuild_runs_a_fine_tuned_agent_s_commands_in_order_into_its_own_folders(
+        tmp_path, zoo_dir, capsys):
+    first = "python train.py --algo td3 --scenario random --run-dir runs/td3-random"
+    tuned = ("python train.py --algo td3 --init-from runs/td3-random --nav-targets 3 "
+             "--run-dir runs/td3-mission")
+    zoo.MANIFEST.write_text(json.dumps({"policies": {
+        "one": {"command": "python train.py --algo sac"},
+        "two": {"command": f"{first} && {tuned}"},
+        "bad": {"command": "python train.py --algo td3 && python train.py --init-from x"}}}))
+    [one] = zoo.rebuild_commands("one")
+    assert one[2:] == ["--algo", "sac", "--run-dir", str(Path("runs") / "rebuild-one")]
+    out = tmp_path / "rebuilt"
+    random_run, mission = zoo.rebuild_commands("two", out)
+    assert random_run[1].endswith("train.py") and mission[1] == random_run[1]
+    assert random_run[2:] == ["--algo", "td3", "--scenario", "random", "--run-dir",
+                              f"{out}-td3-random"]
+    assert mission[2:] == ["--algo", "td3", "--init-from", f"{out}-td3-random",
+                           "--nav-targets", "3", "--run-dir", str(out)]
+    assert "has no --run-dir" in one_line_exit_2(zoo.main, ["rebuild", "bad"], capsys)
+    with pytest.raises(zoo.UsageError, match="not a train.py command"):
+        zoo.stages("python eval.py --paper")
+
+
 def test_unknown_shipped_names_are_one_line(capsys, zoo_dir):
     import eval as eval_cli
 
@@ -109,7 +133,7 @@ def test_the_shipped_agents_match_their_manifest(name):
     policy = uavjax.load_policy(name)
     assert policy.config == TrainConfig.from_json(spec["config"])
     assert policy.step == spec["transitions"]
-    assert zoo.rebuild_command(name)[2:-2] == spec["command"].split()[2:]
+    assert len(zoo.rebuild_commands(name)) == len(zoo.stages(spec["command"]))
 
 
 @pytest.mark.parametrize("name", SHIPPED)

@@ -4,7 +4,7 @@
 
     python -m uavjax.zoo list                      # the names, what each is, its figures
     python -m uavjax.zoo check [NAME ...]          # fly each on its manifest's trials, compare
-    python -m uavjax.zoo rebuild NAME [--run-dir DIR]   # retrain it with its manifest's command
+    python -m uavjax.zoo rebuild NAME [--run-dir DIR]   # retrain it with its manifest's commands
     python -m uavjax.zoo add RUN_DIR NAME --command "python train.py ..." [--step N]
 
 A shipped agent is a run directory in miniature, `policies/<NAME>/`: its `config.json`, one
@@ -46,11 +46,18 @@ def _root() -> Path:
 ROOT = _root()
 MANIFEST = ROOT / "manifest.json"
 ONNX = "policy.onnx"
-# The settings an entry's evaluations fly, in its own scenario: label -> EnvConfig fields.
-# "guard" is the regression guard's (tests/test_zoo.py): navigation on the first trials.
-SETTINGS = {"nav": {"task": "nav"}, "waypoint": {"task": "waypoint"}, "guard": {"task": "nav"}}
-# What `add` records: (setting, trials, trial seed), the protocol's 100 trials of seed 0.
+# The settings an entry's evaluations fly: label -> EnvConfig fields, on top of the agent's
+# own scenario (a random-world agent's own: the held-out worlds). "guard" is the regression
+# guard's (tests/test_zoo.py): navigation on the first trials.
+SETTINGS = {"nav": {"task": "nav"}, "waypoint": {"task": "waypoint"}, "guard": {"task": "nav"},
+            "nav-s2": {"scenario": 2, "task": "nav"},
+            "waypoint-s2": {"scenario": 2, "task": "waypoint"}}
+# What `add` records: (setting, trials, trial seed), the protocol's 100 trials of seed 0;
+# with the waypoint mission (`--waypoints`), in the agent's scenario or, for a random-world
+# agent, scenario 2's navigation and mission besides its held-out worlds.
 EVALUATIONS = (("nav", 100, 0), ("guard", 20, 0))
+WAYPOINTS = (("waypoint", 100, 0),)
+RANDOM_WAYPOINTS = (("nav-s2", 100, 0), ("waypoint-s2", 100, 0))
 
 
 def manifest() -> dict[str, dict[str, Any]]:
@@ -164,11 +171,14 @@ def check(selected: list[str] | None = None) -> list[str]:
 
 # add ------------------------------------------------------------------------------------
 def add(run_dir: Path, name: str, command: str, step: int | None = None,
-        evaluations: tuple[tuple[str, int, int], ...] = EVALUATIONS,
+        evaluations: tuple[tuple[str, int, int], ...] | None = None, waypoints: bool = False,
         overwrite: bool = False) -> dict[str, Any]:
     """Ship the actor of `run_dir`'s checkpoint `step` (default its latest) as `name`:
     write policies/<name>/ (config.json, the actor-only checkpoint, policy.onnx), fly its
-    `evaluations` ((setting, trials, trial seed), ...) and record its manifest entry."""
+    `evaluations` ((setting, trials, trial seed), ...; default EVALUATIONS, and with
+    `waypoints` the waypoint mission's) and record its manifest entry. `command` is what
+    trained it: train.py commands joined by " && " where a run fine-tunes an earlier one
+    (`rebuild_commands`)."""
     import orbax.checkpoint as ocp
 
     from uavjax import export
@@ -180,7 +190,12 @@ def add(run_dir: Path, name: str, command: str, step: int | None = None,
     if (name in manifest() or folder.exists()) and not overwrite:
         raise UsageError(f"{name} is shipped already ({folder}); pass --overwrite to "
                          "replace it")
+    stages(command)  # a command that `rebuild` could not run: UsageError, nothing written
     policy = load_policy(run_dir, step)
+    if evaluations is None:
+        random_worlds = policy.config.env.scenario == "random"
+        evaluations = EVALUATIONS + ((RANDOM_WAYPOINTS if random_worlds else WAYPOINTS)
+                                     if waypoints else ())
     if folder.exists():
         import shutil
 
@@ -234,15 +249,43 @@ def _cpu() -> str:
 
 
 # rebuild --------------------------------------------------------------------------------
-def rebuild_command(name: str, run_dir: Path | None = None) -> list[str]:
-    """The training command of the shipped agent `name` (its manifest's), into `run_dir`
-    (default runs/rebuild-<NAME>)."""
-    words = shlex.split(entry(name)["command"])
-    if words[:2] != ["python", "train.py"]:
-        raise UsageError(f"{name}'s command is not a train.py command: {words}")
+def stages(command: str) -> list[list[str]]:
+    """The train.py commands (words after `python train.py`) of a manifest's command: one,
+    or several joined by " && ", each but the last with its --run-dir, which a later one's
+    --init-from may name. UsageError where it is not that."""
+    parts = [shlex.split(part) for part in command.split("&&")]
+    for words in parts:
+        if words[:2] != ["python", "train.py"]:
+            raise UsageError(f"not a train.py command: {shlex.join(words)!r}")
+    for words in parts[:-1]:
+        if "--run-dir" not in words[:-1]:
+            raise UsageError(f"{shlex.join(words)!r} is followed by another command but "
+                             "has no --run-dir for it to start from")
+    return [words[2:] for words in parts]
+
+
+def rebuild_commands(name: str, run_dir: Path | None = None) -> list[list[str]]:
+    """The training commands of the shipped agent `name` (its manifest's), the last into
+    `run_dir` (default runs/rebuild-<NAME>), each earlier one into <run_dir>-<the name of
+    its own --run-dir>, where the later ones' --init-from then point."""
     run_dir = run_dir or Path("runs") / f"rebuild-{name}"
-    return [sys.executable, str(Path(__file__).resolve().parents[1] / "train.py"),
-            *words[2:], "--run-dir", str(run_dir)]
+    parts = stages(entry(name)["command"])
+    moved: dict[str, str] = {}  # an earlier stage's --run-dir -> where it is rebuilt
+    commands = []
+    for i, words in enumerate(parts):
+        words, target = list(words), str(run_dir)
+        if "--run-dir" in words[:-1]:
+            k = words.index("--run-dir")
+            original = words[k + 1]
+            del words[k:k + 2]
+            if i < len(parts) - 1:
+                target = str(run_dir.with_name(f"{run_dir.name}-{Path(original).name}"))
+                moved[original] = target
+        words = [moved.get(w, w) if k and words[k - 1] == "--init-from" else w
+                 for k, w in enumerate(words)]
+        commands.append([sys.executable, str(Path(__file__).resolve().parents[1] / "train.py"),
+                         *words, "--run-dir", target])
+    return commands
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -265,7 +308,8 @@ def main(argv: list[str] | None = None) -> int:
     p_add.add_argument("--step", type=cli.positive_int, default=None,
                        help="its checkpoint (default the latest)")
     p_add.add_argument("--waypoints", action="store_true",
-                       help="record the waypoint mission's 100 trials too")
+                       help="record the waypoint mission's 100 trials too (a random-world "
+                            "agent: scenario 2's mission and navigation)")
     p_add.add_argument("--overwrite", action="store_true")
     args = parser.parse_args(argv)
     if args.what == "list":
@@ -275,9 +319,12 @@ def main(argv: list[str] | None = None) -> int:
                   f"{spec['seed']}, {spec['transitions']:,} transitions; success {shown}")
         return 0
     if args.what == "rebuild":
-        command = cli.run(parser.prog, rebuild_command, args.name, args.run_dir)
-        print(f"rebuild: {shlex.join(command)}", flush=True)
-        return subprocess.call(command)
+        for command in cli.run(parser.prog, rebuild_commands, args.name, args.run_dir):
+            print(f"rebuild: {shlex.join(command)}", flush=True)
+            code = subprocess.call(command)
+            if code:
+                return code
+        return 0
     cli.enable_compilation_cache()
     if args.what == "check":
         problems = cli.run(parser.prog, check, args.names)
@@ -288,8 +335,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.run_dir.is_dir():
         cli.fail(parser.prog, f"run directory not found: {args.run_dir}")
     spec = cli.run(parser.prog, add, args.run_dir, args.name, args.command, args.step,
-                   EVALUATIONS + ((("waypoint", 100, 0),) if args.waypoints else ()),
-                   args.overwrite)
+                   None, args.waypoints, args.overwrite)
     print(f"shipped {args.name}: {json.dumps(spec['evaluations'])}")
     return 0
 
