@@ -113,8 +113,21 @@ def test_rebuild_runs_a_fine_tuned_agent_s_commands_in_order_into_its_own_folder
     assert mission[2:] == ["--algo", "td3", "--init-from", f"{out}-td3-random",
                            "--nav-targets", "3", "--run-dir", str(out)]
     assert "has no --run-dir" in one_line_exit_2(zoo.main, ["rebuild", "bad"], capsys)
+    assert "has no --run-dir" in one_line_exit_2(  # refused before anything is written
+        zoo.main, ["add", str(tmp_path), "x", "--command", "python train.py && python "
+                   "train.py"], capsys)
+    assert not (zoo_dir / "x").exists()
     with pytest.raises(zoo.UsageError, match="not a train.py command"):
         zoo.stages("python eval.py --paper")
+
+
+def test_add_records_the_mission_of_the_agent_s_worlds():
+    settings = {scenario: [e[0] for e in zoo.evaluations_for(scenario, True)]
+                for scenario in (1, 2, "random")}
+    assert settings[1] == settings[2] == ["nav", "guard", "waypoint"]
+    assert settings["random"] == ["nav", "guard", "nav-s2", "waypoint-s2"]
+    assert zoo.evaluations_for("random", False) == zoo.EVALUATIONS
+    assert zoo.SETTINGS["waypoint-s2"] == {"scenario": 2, "task": "waypoint"}
 
 
 def test_unknown_shipped_names_are_one_line(capsys, zoo_dir):

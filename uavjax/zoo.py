@@ -193,9 +193,7 @@ def add(run_dir: Path, name: str, command: str, step: int | None = None,
     stages(command)  # a command that `rebuild` could not run: UsageError, nothing written
     policy = load_policy(run_dir, step)
     if evaluations is None:
-        random_worlds = policy.config.env.scenario == "random"
-        evaluations = EVALUATIONS + ((RANDOM_WAYPOINTS if random_worlds else WAYPOINTS)
-                                     if waypoints else ())
+        evaluations = evaluations_for(policy.config.env.scenario, waypoints)
     if folder.exists():
         import shutil
 
@@ -228,6 +226,15 @@ def add(run_dir: Path, name: str, command: str, step: int | None = None,
     tmp.write_text(json.dumps({"policies": entries}, indent=1) + "\n")
     tmp.replace(MANIFEST)  # atomic: the manifest is the old one or the new one
     return spec
+
+
+def evaluations_for(scenario: int | str, waypoints: bool) -> tuple[tuple[str, int, int], ...]:
+    """What `add` records by default for an agent of `scenario`: EVALUATIONS, and with
+    `waypoints` the waypoint mission's (a random-world agent's: scenario 2's navigation and
+    mission)."""
+    if not waypoints:
+        return EVALUATIONS
+    return EVALUATIONS + (RANDOM_WAYPOINTS if scenario == "random" else WAYPOINTS)
 
 
 def _commit() -> str:
