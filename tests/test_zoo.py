@@ -61,6 +61,7 @@ def test_a_shipped_run_is_read_by_name_everywhere_a_run_is(tmp_path, zoo_dir):
     assert shipped.config == mine.config and shipped.step == mine.step
     jax.tree.map(np.testing.assert_array_equal, shipped.params, mine.params)
     assert zoo.eval_dir(zoo_dir / "tiny-s1").parts[-3:] == ("runs", "tiny-s1", "eval")
+    assert zoo.shown(zoo_dir / "tiny-s1") == "tiny-s1" and zoo.shown(run) == str(run)
     out = export.export("tiny-s1", tmp_path / "tiny.onnx")  # export by name
     assert out.read_bytes() == (zoo_dir / "tiny-s1" / zoo.ONNX).read_bytes()
     assert zoo.check(["tiny-s1"]) == []

@@ -240,7 +240,7 @@ def held_out(run_dirs: list[Path], env_fields: dict, opts: Options,
     for (_, run_dir), r in zip(entries, protocol.evaluate_all(env, opts.trials, opts.seed,
                                                               entries)):
         m = r.metrics
-        name = r.approach + ("" if run_dir is None else f" ({run_dir})")
+        name = r.approach + ("" if run_dir is None else f" ({zoo.shown(run_dir)})")
         print(f"{name}: success {100 * m['success']:.0f} %, {m['n_collision']} collisions, "
               f"{m['n_timeout']} time-outs ({r.wall_s} s)", flush=True)
         stem = r.approach + ("" if r.train_seed is None else f"-seed{r.train_seed}")

@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 import uavjax.envs as envs
+from uavjax import zoo
 from uavjax.protocol import LEVEL, ORDER, PAPER_NAV, PAPER_WAYPOINT, Cell, Result
 
 
@@ -57,8 +58,8 @@ def format_result(r: Result) -> str:
     """A plain-text table of one evaluation."""
     m = r.metrics
     rows = [
-        ("approach", r.approach + (f" ({r.run_dir}, step {r.checkpoint_step})" if r.run_dir
-                                   else "")),
+        ("approach", r.approach + (f" ({zoo.shown(r.run_dir)}, step {r.checkpoint_step})"
+                                   if r.run_dir else "")),
         ("setting", f"scenario {r.scenario}, {r.task}, wind {'on' if r.wind else 'off'}, "
                     f"{r.trials} trials, seed {r.seed}"),
         ("success", f"{100 * m['success']:.0f} % ({m['n_success']}/{r.trials})"),
@@ -104,7 +105,7 @@ def held_out_table(results: list[Result]) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in results:
         m, by, n = r.metrics, r.metrics["success_by_obstacles"], r.metrics["trials_by_obstacles"]
-        row = [r.approach, "" if r.run_dir is None else f"`{r.run_dir}` (step "
+        row = [r.approach, "" if r.run_dir is None else f"`{zoo.shown(r.run_dir)}` (step "
                f"{r.checkpoint_step})", f"{100 * m['success']:.0f} %", str(m["n_collision"]),
                str(m["n_timeout"]), _pm(m["time_success"], m["time_success_std"])]
         row += [f"{100 * by[k]:.0f} % ({n[k]})" if k in by else "" for k in counts]

@@ -87,6 +87,12 @@ def is_shipped(path: str | Path) -> bool:
         return False
 
 
+def shown(run_dir: str | Path) -> str:
+    """How tables and progress lines name a run: a shipped agent by its name, any other
+    run by its path as given."""
+    return Path(run_dir).name if is_shipped(run_dir) else str(run_dir)
+
+
 def resolve(source: str | Path) -> Path:
     """A run directory as given, or the folder of the shipped agent of that name; a
     one-line CheckpointError naming the shipped agents where it is neither."""
