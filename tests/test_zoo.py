@@ -147,7 +147,15 @@ def test_the_shipped_agents_match_their_manifest(name):
     policy = uavjax.load_policy(name)
     assert policy.config == TrainConfig.from_json(spec["config"])
     assert policy.step == spec["transitions"]
-    assert len(zoo.rebuild_commands(name)) == len(zoo.stages(spec["command"]))
+    def options(words):  # the words but the run directories (rebuild_commands moves them)
+        return [w for k, w in enumerate(words) if w not in ("--run-dir", "--init-from")
+                and (k == 0 or words[k - 1] not in ("--run-dir", "--init-from"))]
+
+    stages = zoo.stages(spec["command"])
+    rebuilt = zoo.rebuild_commands(name)
+    assert [options(c[2:]) for c in rebuilt] == [options(w) for w in stages]
+    for earlier, later in zip(rebuilt, rebuilt[1:]):  # each fine-tunes the run before it
+        assert later[later.index("--init-from") + 1] == earlier[-1]
 
 
 @pytest.mark.parametrize("name", SHIPPED)
