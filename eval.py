@@ -31,11 +31,12 @@ are never replaced without --overwrite (with it, a finished --paper sweep remove
 folder's trials/ and figures that it did not write). --video also films the first trials of a single
 evaluation (uavjax.video: MuJoCo's offscreen renderer) to <stem>.mp4 (or .gif).
 
---scenario random flies random worlds drawn from the held-out world ids (uavjax.envs.worlds:
-training never draws them), one per trial; --held-out flies BUG2 and every --run-dir on the
-same held-out worlds and writes held-out.md (their table; a group's folder gives a row per
-seed and a line over the seeds), results.json, trials/, the maps of the first trials and
-success against the obstacle count (default runs/held-out).
+--scenario random (and a random-world run by default) flies random worlds drawn from the
+held-out world ids (uavjax.envs.worlds: training never draws them), one per trial;
+--held-out flies BUG2 and every --run-dir on the same held-out worlds and writes
+held-out.md (their table; a group's folder gives a row per seed and a line over the seeds),
+results.json, trials/, the maps of the first trials and success against the obstacle count
+(default runs/held-out).
 
 --blocked-targets P draws that fraction of one evaluation's navigation targets with an
 obstacle in the way (the straight line from the start passes within the collision range of

@@ -17,13 +17,16 @@ from uavjax import checkpoint, export, training, zoo
 from uavjax.agents.config import TrainConfig
 
 SHIPPED = zoo.names()
-# The guard flies one shipped agent per approach (each its own program to compile; the
-# others share their code paths): the first of each in the manifest. `python -m
-# uavjax.zoo check` flies every one on all its settings.
-FIRST_OF_APPROACH: dict[str, str] = {}
-for _name in SHIPPED:
-    FIRST_OF_APPROACH.setdefault(zoo.entry(_name)["approach"], _name)
-GUARDED = list(FIRST_OF_APPROACH.values())
+# The guard flies one shipped agent per approach and one per world family (each its own
+# program to compile; the others share their code paths): the first of each in the
+# manifest. `python -m uavjax.zoo check` flies every one on all its settings.
+FIRST: dict[str, str] = {}
+for _key in ("approach", "worlds"):
+    _covered = {zoo.entry(n)[_key] for n in FIRST.values()}
+    for _name in SHIPPED:
+        if zoo.entry(_name)[_key] not in _covered:
+            FIRST.setdefault(zoo.entry(_name)[_key], _name)
+GUARDED = list(FIRST.values())
 KEYS = {"approach", "algo", "net", "scenario", "task", "worlds", "command", "seed",
         "transitions", "commit", "cpu", "config", "files", "evaluations"}
 # What a shipped agent may lose on another CPU (XLA rounds its kernels differently there)

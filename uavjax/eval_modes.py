@@ -138,6 +138,8 @@ def _evaluate_runs(runs: dict[int | None, Path | None], env_fields: dict, opts: 
         raise UsageError(f"{where} is a {approach_of(policy.config)} run, not {approach}")
     scenario = env_fields.get("scenario") or (policy.config.env.scenario if policy else 2)
     fields = {"task": "nav"} | env_fields | {"scenario": scenario}
+    if scenario == "random":  # a random-world run too: never a layout training could draw
+        fields["held_out_worlds"] = True
     name = approach_of(policy.config) if policy else protocol.BUG2
     base = f"{name}-s{scenario}-{fields['task']}-seed{opts.seed}"
     if fields.get("blocked_targets") is not None:
