@@ -99,13 +99,13 @@ def test_init_from_a_shipped_agent_starts_from_its_actor_and_fresh_critics(tmp_p
 
 
 def test_rebuild_runs_a_fine_tuned_agent_s_commands_in_order_into_its_own_folders(
-        tmp_path, zoo_dir, capsys):
+        tmp_path, zoo_dir, capsys, monkeypatch):
     first = "python train.py --algo td3 --scenario random --run-dir runs/td3-random"
     tuned = ("python train.py --algo td3 --init-from runs/td3-random --nav-targets 3 "
              "--run-dir runs/td3-mission")
     zoo.MANIFEST.write_text(json.dumps({"policies": {
         "one": {"command": "python train.py --algo sac"},
-        "two": {"command": f"{first} && {tuned}"},
+        "two": {"command": f"{first} && {tuned}", "transitions": 96},
         "bad": {"command": "python train.py --algo td3 && python train.py --init-from x"}}}))
     [one] = zoo.rebuild_commands("one")
     assert one[2:] == ["--algo", "sac", "--run-dir", str(Path("runs") / "rebuild-one")]
@@ -116,6 +116,14 @@ def test_rebuild_runs_a_fine_tuned_agent_s_commands_in_order_into_its_own_folder
                               f"{out}-td3-random"]
     assert mission[2:] == ["--algo", "td3", "--init-from", f"{out}-td3-random",
                            "--nav-targets", "3", "--run-dir", str(out)]
+    called = []
+    monkeypatch.setattr(zoo.subprocess, "call", lambda c: called.append(c) or 0)
+    assert zoo.main(["rebuild", "two", "--run-dir", str(out)]) == 0
+    assert called == [random_run, mission]
+    assert f"checkpoint 96 of {out}" in capsys.readouterr().out
+    monkeypatch.setattr(zoo.subprocess, "call", lambda c: called.append(c) or 3)
+    assert zoo.main(["rebuild", "two", "--run-dir", str(out)]) == 3  # stops at a failure
+    assert called[2:] == [random_run]
     assert "has no --run-dir" in one_line_exit_2(zoo.main, ["rebuild", "bad"], capsys)
     assert "has no --run-dir" in one_line_exit_2(  # refused before anything is written
         zoo.main, ["add", str(tmp_path), "x", "--command", "python train.py && python "

@@ -332,11 +332,15 @@ def main(argv: list[str] | None = None) -> int:
                   f"{spec['seed']}, {spec['transitions']:,} transitions; success {shown}")
         return 0
     if args.what == "rebuild":
-        for command in cli.run(parser.prog, rebuild_commands, args.name, args.run_dir):
+        commands = cli.run(parser.prog, rebuild_commands, args.name, args.run_dir)
+        for command in commands:
             print(f"rebuild: {shlex.join(command)}", flush=True)
             code = subprocess.call(command)
             if code:
                 return code
+        print(f"rebuilt {args.name}: the shipped agent is checkpoint "
+              f"{entry(args.name)['transitions']} of {commands[-1][-1]} (eval.py --run-dir "
+              f"{commands[-1][-1]} --step {entry(args.name)['transitions']})")
         return 0
     cli.enable_compilation_cache()
     if args.what == "check":
