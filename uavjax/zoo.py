@@ -166,8 +166,11 @@ def check(selected: list[str] | None = None) -> list[str]:
         for ev in spec["evaluations"]:
             got = evaluate(name, ev["setting"], ev["trials"], ev["seed"])
             want = {k: ev[k] for k in got}
-            line = (f"{name}, {ev['setting']}, {ev['trials']} trials of seed {ev['seed']}: "
-                    f"success {got['success']:.2f} (manifest {want['success']:.2f})")
+            worlds = (" (held-out worlds)" if spec["worlds"] == "random"
+                      and "scenario" not in SETTINGS[ev["setting"]] else "")
+            line = (f"{name}, {ev['setting']}{worlds}, {ev['trials']} trials of seed "
+                    f"{ev['seed']}: success {got['success']:.2f} (manifest "
+                    f"{want['success']:.2f})")
             print(line, flush=True)
             if got != want:
                 problems.append(f"{name}, {ev['setting']}: {got} where the manifest has "
