@@ -202,14 +202,11 @@ def _shipped(prog: str, names: list[str], paper: bool) -> list[Path]:
 
 def _check(prog: str, args, env: dict) -> str:
     """The mode of the command line (choose, held-out, paper or single), after the checks of
-    its options (each a one-line error with exit code 2); `env` gains held_out_worlds for
-    --scenario random."""
+    its options (each a one-line error with exit code 2)."""
     for run_dir in args.run_dir:
         if not run_dir.is_dir():
             cli.fail(prog, f"run directory not found: {run_dir}")
-    if env.get("scenario") == "random":
-        env["held_out_worlds"] = True  # never a layout that training could have drawn
-    elif {"num_pillars", "num_boxes"} & set(env):
+    if env.get("scenario") != "random" and {"num_pillars", "num_boxes"} & set(env):
         cli.fail(prog, "--num-pillars and --num-boxes go with --scenario random")
     modes = [m for m, on in (("choose", args.choose), ("held-out", args.held_out),
                              ("paper", args.paper), ("robustness", args.robustness)) if on]

@@ -171,7 +171,7 @@ def test_bench_compare_reads_train_options_and_alternates_two_trainers():
 def test_every_config_field_is_an_option_with_its_help_and_default(capsys):
     parser, names = train_py._parser()
     env_fields = [f"env.{n}" for n in EnvConfig.__dataclass_fields__
-                  if n != "held_out_worlds"]  # eval.py's to set, not train.py's
+                  if n != "held_out_worlds"]  # the evaluation's to set, not train.py's
     train_fields = [n for n in TrainConfig.__dataclass_fields__ if n != "env"]
     assert sorted(names) == sorted(train_fields + env_fields)
     text = " ".join(parser.format_help().split())

@@ -38,20 +38,20 @@ def fake_run(run_dir, step=1600, env=None, key=0, **overrides):
 
 def test_a_random_world_run_is_evaluated_in_worlds_training_never_drew(tmp_path, monkeypatch):
     run = fake_run(tmp_path / "run", env={"scenario": "random"})
-    made = []
+    made, real = [], eval_modes.make_env
 
     class Made(Exception):
         pass
 
     def make_env(fields):  # the env the evaluation would fly, then no rollout
-        made.append(fields)
+        made.append(real(fields).config)
         raise Made
 
     monkeypatch.setattr(eval_modes, "make_env", make_env)
     for env_fields in ({}, {"scenario": "random"}):
         with pytest.raises(Made):
             eval_modes.single(run, env_fields, eval_modes.Options(out=tmp_path / "out"))
-    assert [(f["scenario"], f["held_out_worlds"]) for f in made] == [("random", True)] * 2
+    assert [(c.scenario, c.held_out_worlds) for c in made] == [("random", True)] * 2
 
 
 def read_csv(path):

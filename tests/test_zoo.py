@@ -20,13 +20,11 @@ SHIPPED = zoo.names()
 # The guard flies one shipped agent per approach and one per world family (each its own
 # program to compile; the others share their code paths): the first of each in the
 # manifest. `python -m uavjax.zoo check` flies every one on all its settings.
-FIRST: dict[str, str] = {}
+GUARDED: list[str] = []
 for _key in ("approach", "worlds"):
-    _covered = {zoo.entry(n)[_key] for n in FIRST.values()}
     for _name in SHIPPED:
-        if zoo.entry(_name)[_key] not in _covered:
-            FIRST.setdefault(zoo.entry(_name)[_key], _name)
-GUARDED = list(FIRST.values())
+        if zoo.entry(_name)[_key] not in {zoo.entry(n)[_key] for n in GUARDED}:
+            GUARDED.append(_name)
 KEYS = {"approach", "algo", "net", "scenario", "task", "worlds", "command", "seed",
         "transitions", "commit", "cpu", "config", "files", "evaluations"}
 # What a shipped agent may lose on another CPU (XLA rounds its kernels differently there)

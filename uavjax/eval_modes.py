@@ -58,7 +58,10 @@ class Video:
 
 
 def make_env(fields: dict[str, Any]) -> envs.UAVNavEnv:
-    """The UAVNavEnv of these EnvConfig fields (a bad value: UsageError)."""
+    """The UAVNavEnv that an evaluation flies on these EnvConfig fields (a bad value:
+    UsageError): in random worlds, the held-out ones (never a layout training could draw)."""
+    if fields.get("scenario") == "random":
+        fields = fields | {"held_out_worlds": True}
     return envs.UAVNavEnv(envs.EnvConfig(**fields))
 
 
@@ -138,8 +141,6 @@ def _evaluate_runs(runs: dict[int | None, Path | None], env_fields: dict, opts: 
         raise UsageError(f"{where} is a {approach_of(policy.config)} run, not {approach}")
     scenario = env_fields.get("scenario") or (policy.config.env.scenario if policy else 2)
     fields = {"task": "nav"} | env_fields | {"scenario": scenario}
-    if scenario == "random":  # a random-world run too: never a layout training could draw
-        fields["held_out_worlds"] = True
     name = approach_of(policy.config) if policy else protocol.BUG2
     base = f"{name}-s{scenario}-{fields['task']}-seed{opts.seed}"
     if fields.get("blocked_targets") is not None:
@@ -233,8 +234,7 @@ def held_out(run_dirs: list[Path], env_fields: dict, opts: Options,
                          "run's chosen one)")
     out = opts.out or HELD_OUT
     paths.check_new_output(out, opts.overwrite)
-    env = make_env({"task": "nav"} | env_fields | {"scenario": "random",
-                                                   "held_out_worlds": True})
+    env = make_env({"task": "nav"} | env_fields | {"scenario": "random"})
     groups = {d: runs_of(d) for d in run_dirs}
     entries = [(None, None)] + [(load(r, step), r) for runs in groups.values()
                                 for r in runs.values()]
@@ -341,8 +341,6 @@ def robustness(run_dirs: list[Path], env_fields: dict, opts: Options,
     scenario = env_fields.get("scenario") or (entries[1][0].config.env.scenario
                                               if len(entries) > 1 else 2)
     base = {"task": "nav"} | env_fields | {"scenario": scenario}
-    if scenario == "random":
-        base["held_out_worlds"] = True
     nominal = None
     rows = []
     for factor in factors:

@@ -140,10 +140,7 @@ def evaluate(name: str, setting: str, trials: int, seed: int) -> dict[str, float
     from uavjax.policy import load_policy
 
     policy = load_policy(ROOT / name)
-    fields = {"scenario": policy.config.env.scenario} | SETTINGS[setting]
-    if fields["scenario"] == "random":
-        fields["held_out_worlds"] = True
-    env = eval_modes.make_env(fields)
+    env = eval_modes.make_env({"scenario": policy.config.env.scenario} | SETTINGS[setting])
     return figures(protocol.evaluate(env, trials, seed, policy, ROOT / name))
 
 
@@ -341,9 +338,9 @@ def main(argv: list[str] | None = None) -> int:
             code = subprocess.call(command)
             if code:
                 return code
-        print(f"rebuilt {args.name}: the shipped agent is checkpoint "
-              f"{entry(args.name)['transitions']} of {commands[-1][-1]} (eval.py --run-dir "
-              f"{commands[-1][-1]} --step {entry(args.name)['transitions']})")
+        step, rebuilt = entry(args.name)["transitions"], commands[-1][-1]
+        print(f"rebuilt {args.name}: the shipped agent is checkpoint {step} of {rebuilt} "
+              f"(eval.py --run-dir {rebuilt} --step {step})")
         return 0
     cli.enable_compilation_cache()
     if args.what == "check":
