@@ -89,6 +89,41 @@ def test_a_recorded_rollout_keeps_each_episodes_path_until_its_end():
                                    rtol=1e-4, atol=1e-6)
 
 
+def test_a_flight_stepped_from_python_is_the_rollouts_program_and_stops_when_all_ended():
+    """evaluation.Flight (the env's programs shared by every policy, stepped from Python)
+    gives make_rollout's stats leaf for leaf, the paths included, for two policies on one
+    compiled env, and steps no further than the last episode's end."""
+    import jax.numpy as jnp
+
+    from uavjax import evaluation
+
+    env = StubEnv(STUB)
+    climb = (np.arange(5) + 1) / 5
+
+    def policy(params, state, t):
+        return jnp.stack([t / 100, 0 * t, params * jnp.asarray(climb, jnp.float32)], -1), t + 1
+
+    calls = []
+    act = jax.jit(policy)
+
+    def counted(params, state, t):
+        calls.append(1)
+        return act(params, state, t)
+
+    init = lambda shape: jnp.zeros(shape)  # noqa: E731
+    rollout = jax.jit(evaluation.make_rollout(env, policy, init, num_episodes=5, max_steps=60,
+                                              record=True))
+    flight = evaluation.Flight(env, 5, max_steps=60, record=True)
+    for params in (1.0, 1.5):
+        key = jax.random.PRNGKey(3)
+        want = jax.device_get(rollout(jnp.float32(params), key))
+        calls.clear()
+        got = jax.device_get(flight.fly(counted, init, jnp.float32(params), key))
+        for x, y in zip(jax.tree.leaves(want), jax.tree.leaves(got)):
+            np.testing.assert_array_equal(x, y)
+        assert len(calls) == want.steps.max() < 60  # not on to the time limit
+
+
 def test_wilson_intervals_by_hand_and_where_rounding_would_cross_the_rate(tmp_path):
     """The figure of success by obstacle count: Wilson intervals by hand (5 of 10: 0.2366 to
     0.7634; 7 of 7: from 7 / (7 + 1.96^2)), and bounds that hold the rate where the formula
@@ -315,11 +350,16 @@ def test_choose_flies_every_kept_checkpoint_compiling_each_setting_once(tmp_path
             checkpoint.save(checkpoint.seed_dir(group, seed), step, {"unused": np.zeros(1)},
                             params.actor, cfg)
         checkpoint.write_config_json(checkpoint.seed_dir(group, seed), cfg)
-    before = len(protocol._ROLLOUTS)
+    before = set(protocol._ROLLOUTS)
+
+    def compiled():  # the env's programs and the policies' compiled since `before`
+        new = [k[0] for k in protocol._ROLLOUTS if k not in before]
+        return new.count("flight"), new.count("actor")
+
     args = ["--run-dir", str(group), "--choose", "--last", "2", "--trials", "4",
             "--episode-length", "30"]
     assert eval_py.main(args) == 0
-    assert len(protocol._ROLLOUTS) - before == 3  # one rollout per setting, not per step
+    assert compiled() == (3, 1)  # the env's per setting, the actor's once: not per step
     printed = capsys.readouterr().out
     chosen = []
     for seed in (0, 1):
@@ -339,7 +379,7 @@ def test_choose_flies_every_kept_checkpoint_compiling_each_setting_once(tmp_path
     baseline = tmp_path / "seed0"  # the validation trials are not the protocol's
     eval_py.main(["--run-dir", str(run), "--step", "300", "--scenario", "2", "--trials", "4",
                   "--episode-length", "30", "--no-figure", "--out", str(baseline)])
-    assert len(protocol._ROLLOUTS) - before == 3  # the same compiled navigation rollout
+    assert compiled() == (3, 1)  # the same compiled navigation env and actor
     test = read_csv(baseline / "3DDC-D-s2-nav-seed0-step300.csv")
     assert [r["target_x"] for r in nav] != [r["target_x"] for r in test]
     assert eval_py.main(["--run-dir", str(run), "--choose", "--last", "1", "--trials", "4",

@@ -75,6 +75,27 @@ def test_a_shipped_run_is_read_by_name_everywhere_a_run_is(tmp_path, zoo_dir):
         zoo.add(run, "tiny-s1", "python train.py")
 
 
+def test_check_update_records_what_is_flown_now(tmp_path, zoo_dir, monkeypatch):
+    """`check` reports a figure that differs from the manifest's; `check --update` records
+    the flown figures instead, with the commit and CPU that flew them, and the next
+    `check` finds the agent as shipped."""
+    ship_tiny(tmp_path)
+    entries = zoo.manifest()
+    figures = {"success": 0.5, "collision": 0.5, "timeout": 0.0, "time_all": 9.0,
+               "waypoint_pct": 50.0}
+    entries["tiny-s1"]["evaluations"] = [{"setting": "guard", "trials": 20, "seed": 0}
+                                         | figures]
+    zoo._write_manifest(entries)
+    flown = figures | {"success": 0.55, "collision": 0.45}
+    monkeypatch.setattr(zoo, "evaluate", lambda name, setting, trials, seed: flown)
+    assert "where the manifest has" in zoo.check(["tiny-s1"])[0]
+    assert zoo.check(["tiny-s1"], update=True) == []
+    spec = zoo.entry("tiny-s1")
+    assert spec["evaluations"] == [{"setting": "guard", "trials": 20, "seed": 0} | flown]
+    assert spec["evaluated"] == {"commit": zoo._commit(), "cpu": zoo._cpu()}
+    assert zoo.check(["tiny-s1"]) == []
+
+
 def test_init_from_a_shipped_agent_starts_from_its_actor_and_fresh_critics(tmp_path, zoo_dir):
     run, _ = ship_tiny(tmp_path, "3DDC-D-s1")
     assert zoo.paper_names() == ["3DDC-D-s1"]  # named as the paper's 3DDC-D of scenario 1

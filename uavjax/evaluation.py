@@ -1,11 +1,14 @@
-"""Deterministic batched rollouts: every episode of a fixed seeded set in one jitted call.
+"""Deterministic batched rollouts: every episode of a fixed seeded set side by side.
 
-`make_rollout(env, policy, init_carry, num_episodes)` returns
-`rollout(params, key) -> EpisodeStats`. Episodes run side by side (vmap) until all have ended
-or the time limit; an episode's numbers stop counting at its end. The same key gives the
-same targets and wind to every policy (a paired comparison): the wind's random stream lives
-in the env state and does not depend on the actions. `record=True` also keeps every
-episode's path (for the trajectory figures).
+`make_rollout(env, policy, init_carry, num_episodes)` returns a jittable
+`rollout(params, key) -> EpisodeStats`, one program of the env and the policy (training's
+evaluations, the stacked seeds of an accelerator); `Flight(env, num_episodes)` steps the same
+episodes from Python with the env's programs compiled once for every policy flown in it
+(eval.py on a CPU). Episodes run side by side (vmap) until all have ended or the time limit;
+an episode's numbers stop counting at its end. The same key gives the same targets and wind
+to every policy (a paired comparison): the wind's random stream lives in the env state and
+does not depend on the actions. `record=True` also keeps every episode's path (for the
+trajectory figures).
 """
 
 from __future__ import annotations
@@ -72,18 +75,15 @@ def summarise(stats: EpisodeStats, ctrl_dt: float, num_targets: int) -> dict[str
     }
 
 
-def make_rollout(env: UAVNavEnv, policy: RolloutPolicy,
-                 init_carry: Callable[[tuple[int, ...]], Any],
-                 num_episodes: int, max_steps: int | None = None, record: bool = False,
-                 constrain: Callable[[Any], Any] | None = None):
-    """A jittable `rollout(params, key) -> EpisodeStats` over `num_episodes` episodes;
-    `constrain` (uavjax.sharding.episode_constraint) pins the env states' sharding."""
+def _programs(env: UAVNavEnv, num_episodes: int, limit: int, record: bool,
+              constrain: Callable[[Any], Any] | None):
+    """`begin(key) -> (state, done, stats)` and `advance(t, state, action, done, stats) ->
+    (state, done, stats, all_done)`: the env's part of a rollout, around the policy's."""
     pin = constrain or (lambda state: state)
-    limit = env.episode_length if max_steps is None else max_steps
     reset, step = jax.vmap(env.reset), jax.vmap(env.step)
     position = jax.vmap(env.position)
 
-    def rollout(params, key: jax.Array) -> EpisodeStats:
+    def begin(key: jax.Array):
         state = pin(reset(jax.random.split(key, num_episodes)))
         zeros = jnp.zeros((num_episodes,))
         stats = EpisodeStats(success=zeros, collision=zeros, timeout=zeros,
@@ -94,7 +94,44 @@ def make_rollout(env: UAVNavEnv, policy: RolloutPolicy,
         if record:
             path = jnp.full((limit + 1, num_episodes, 3), jnp.nan)
             stats = stats.replace(path=path.at[0].set(position(state.pipeline_state)))
-        done = jnp.zeros((num_episodes,), bool)
+        return state, jnp.zeros((num_episodes,), bool), stats
+
+    def advance(t, state, action, done, stats):
+        state = pin(step(state, action))
+        live = ~done
+        m = state.metrics
+        f = lambda x: jnp.where(live, x, 0.0)  # noqa: E731
+        stats = stats.replace(
+            success=stats.success + f(m["success"]),
+            collision=stats.collision + f(m["collision"]),
+            ret=stats.ret + f(state.reward),
+            waypoints=stats.waypoints + f(m["arrivals"]),
+            nonfinite=stats.nonfinite + f(m["nonfinite"]),
+            steps=stats.steps + live.astype(jnp.int32))
+        if record:
+            pos = jnp.where(live[:, None], position(state.pipeline_state), jnp.nan)
+            stats = stats.replace(path=stats.path.at[t + 1].set(pos))
+        done = done | (state.done > 0)
+        return state, done, stats, jnp.all(done)
+
+    return begin, advance
+
+
+def _finish(done, stats: EpisodeStats) -> EpisodeStats:
+    return stats.replace(timeout=(~done).astype(jnp.float32))
+
+
+def make_rollout(env: UAVNavEnv, policy: RolloutPolicy,
+                 init_carry: Callable[[tuple[int, ...]], Any],
+                 num_episodes: int, max_steps: int | None = None, record: bool = False,
+                 constrain: Callable[[Any], Any] | None = None):
+    """A jittable `rollout(params, key) -> EpisodeStats` over `num_episodes` episodes;
+    `constrain` (uavjax.sharding.episode_constraint) pins the env states' sharding."""
+    limit = env.episode_length if max_steps is None else max_steps
+    begin, advance = _programs(env, num_episodes, limit, record, constrain)
+
+    def rollout(params, key: jax.Array) -> EpisodeStats:
+        state, done, stats = begin(key)
 
         def cond(c):
             t, _, _, done, _ = c
@@ -103,24 +140,46 @@ def make_rollout(env: UAVNavEnv, policy: RolloutPolicy,
         def body(c):
             t, state, carry, done, stats = c
             action, carry = policy(params, state, carry)
-            state = pin(step(state, action))
-            live = ~done
-            m = state.metrics
-            f = lambda x: jnp.where(live, x, 0.0)  # noqa: E731
-            stats = stats.replace(
-                success=stats.success + f(m["success"]),
-                collision=stats.collision + f(m["collision"]),
-                ret=stats.ret + f(state.reward),
-                waypoints=stats.waypoints + f(m["arrivals"]),
-                nonfinite=stats.nonfinite + f(m["nonfinite"]),
-                steps=stats.steps + live.astype(jnp.int32))
-            if record:
-                pos = jnp.where(live[:, None], position(state.pipeline_state), jnp.nan)
-                stats = stats.replace(path=stats.path.at[t + 1].set(pos))
-            return t + 1, state, carry, done | (state.done > 0), stats
+            state, done, stats, _ = advance(t, state, action, done, stats)
+            return t + 1, state, carry, done, stats
 
         _, _, _, done, stats = jax.lax.while_loop(
             cond, body, (jnp.int32(0), state, init_carry((num_episodes,)), done, stats))
-        return stats.replace(timeout=(~done).astype(jnp.float32))
+        return _finish(done, stats)
 
     return rollout
+
+
+class Flight:
+    """`make_rollout`'s episodes stepped from Python: the env's programs (the reset and a
+    control step with the episodes' bookkeeping) compiled once for an env and an episode
+    count, the policy's apart, so that every policy flown in one env shares the env's
+    compiled code (the env is nearly all of a rollout's compile time). `fly(policy,
+    init_carry, params, key)` gives the stats `make_rollout`'s program gives, and stops
+    stepping once every episode has ended."""
+
+    def __init__(self, env: UAVNavEnv, num_episodes: int, max_steps: int | None = None,
+                 record: bool = False, constrain: Callable[[Any], Any] | None = None):
+        self.num_episodes = num_episodes
+        self.limit = env.episode_length if max_steps is None else max_steps
+        begin, advance = _programs(env, num_episodes, self.limit, record, constrain)
+        self.begin, self.advance = jax.jit(begin), jax.jit(advance, donate_argnums=4)
+
+    def warm(self, key: jax.Array) -> None:
+        """Compile both programs (one reset and one step with zero actions)."""
+        state, done, stats = self.begin(key)
+        jax.block_until_ready(self.advance(jnp.int32(0), state,
+                                           jnp.zeros((self.num_episodes, 3)), done, stats))
+
+    def fly(self, policy: RolloutPolicy, init_carry: Callable[[tuple[int, ...]], Any],
+            params, key: jax.Array) -> EpisodeStats:
+        """`policy` jitted (it runs once per control step)."""
+        state, done, stats = self.begin(key)
+        carry = init_carry((self.num_episodes,))
+        for t in range(self.limit):
+            action, carry = policy(params, state, carry)
+            state, done, stats, all_done = self.advance(jnp.int32(t), state, action, done,
+                                                         stats)
+            if all_done:
+                break
+        return _finish(done, stats)

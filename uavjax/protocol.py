@@ -2,9 +2,11 @@
 run discovery and the result files (the tables they make: uavjax.report).
 
 Every approach of a setting flies the same trials: one key (from the seed) gives the same
-targets and wind to all of them. The 100 trials are one jitted batched rollout
-(`uavjax.evaluation.make_rollout`). `eval.py` (uavjax.eval_modes) is the command line over
-this module.
+targets and wind to all of them. The 100 trials fly side by side, batched: on a CPU stepped
+from Python with the env's compiled programs shared by every policy of the setting
+(`uavjax.evaluation.Flight`), on an accelerator the seeds of an approach stacked in one
+jitted rollout (`uavjax.evaluation.make_rollout`). `eval.py` (uavjax.eval_modes) is the
+command line over this module.
 """
 
 from __future__ import annotations
@@ -148,15 +150,18 @@ def evaluate_all(env, trials: int, seed: int,
     the same trials, the policies of one kind (Policy.signature: the seeds or checkpoints
     of one approach) with one compiled program. With `stack` (default: on an accelerator,
     where a batch of more episodes costs little more) they fly in one call, their params
-    stacked and the rollout vmapped over them; otherwise one after another. Either way each
-    policy's trials are those it flies alone."""
+    stacked and the rollout vmapped over them; otherwise one after another, stepped from
+    Python with the env's programs shared by every policy of the setting (evaluation.Flight).
+    Either way each policy's trials are those it flies alone."""
     for policy, run_dir in entries:
         if policy is not None:
             check_policy(policy, env, run_dir)
     results: dict[int, Result] = {}
     for key, members, args in _calls(env, trials, seed, entries, stack):
         tic = time.time()
-        stats = jax.device_get(_compiled(key, env, entries[members[0]][0], args)(*args))
+        policy = entries[members[0]][0]
+        stats = jax.device_get(_compiled(key, env, policy, args)(*args) if key[3] is not None
+                               else _fly(env, trials, policy, *args))
         wall = round((time.time() - tic) / len(members), 1)
         for k, i in enumerate(members):
             s = stats if key[3] is None else jax.tree.map(lambda x, k=k: x[k], stats)
@@ -174,9 +179,16 @@ def compile_ahead(jobs: list[tuple[Any, int, list[tuple[Policy | None, Any]]]],
     _POOL = _POOL or concurrent.futures.ThreadPoolExecutor(1, "uavjax-compile")
     for env, trials, entries in jobs:
         for key, members, args in _calls(env, trials, 0, entries, stack):
-            if key not in _ROLLOUTS and key not in _AHEAD:
-                policy = entries[members[0]][0]
-                _AHEAD[key] = _POOL.submit(_compile, env, trials, policy, key[3], args)
+            policy = entries[members[0]][0]
+            if key[3] is not None:
+                if key not in _ROLLOUTS and key not in _AHEAD:
+                    _AHEAD[key] = _POOL.submit(_compile, env, trials, policy, key[3], args)
+                continue
+            for part, make, *make_args in ((_flight_key(env, trials), _flight, env, trials),
+                                           (_actor_key(env, trials, policy), _actor, env,
+                                            trials, policy)):
+                if part not in _ROLLOUTS and part not in _AHEAD:
+                    _AHEAD[part] = _POOL.submit(make, *make_args)
 
 
 def _calls(env, trials: int, seed: int, entries, stack: bool | None
@@ -280,9 +292,11 @@ class Cell:
         return out
 
 
-# Compiled rollouts, kept by what fixes them: the setting, the trial count, what the policy
-# computes (Policy.signature) and how many fly at once: other seeds, checkpoints and runs of
-# one kind compile once. _AHEAD: those being compiled in compile_ahead's thread.
+# Compiled programs, kept by what fixes them: stacked rollouts by the setting, the trial
+# count, what the policy computes (Policy.signature) and how many fly at once; flights'
+# env programs by the setting and the trial count, their policies by the signature (BUG2's
+# by the setting): other seeds, checkpoints, runs and approaches share them. _AHEAD: those
+# being compiled in compile_ahead's thread.
 _ROLLOUTS: dict[tuple, Any] = {}
 _AHEAD: dict[tuple, concurrent.futures.Future] = {}
 _POOL: concurrent.futures.ThreadPoolExecutor | None = None
@@ -311,11 +325,56 @@ def _compile(env, trials: int, policy: Policy | None, stacked: int | None, args)
 def _compiled(key: tuple, env, policy: Policy | None, args):
     """The program of `key` (see _calls): compiled before, being compiled ahead
     (compile_ahead), or compiled now."""
+    return _cached(key, lambda: _compile(env, key[1], policy, key[3], args))
+
+
+def _cached(key: tuple, make):
+    """What `make()` made for `key`: before, in compile_ahead's thread, or now."""
     if key not in _ROLLOUTS:
         ahead = _AHEAD.pop(key, None)
-        _ROLLOUTS[key] = (ahead.result() if ahead is not None
-                          else _compile(env, key[1], policy, key[3], args))
+        _ROLLOUTS[key] = ahead.result() if ahead is not None else make()
     return _ROLLOUTS[key]
+
+
+def _flight_key(env, trials: int) -> tuple:
+    return ("flight", type(env).__name__, env.config, trials)
+
+
+def _actor_key(env, trials: int, policy: Policy | None) -> tuple:
+    # a trained policy reads the observation alone; BUG2 reads the env's state
+    return (("actor", policy.signature, trials) if policy is not None
+            else ("bug2", type(env).__name__, env.config, trials))
+
+
+def _flight(env, trials: int, warm: bool = True) -> evaluation.Flight:
+    """The env's compiled programs for `trials` episodes (trials split over the devices)."""
+    flight = evaluation.Flight(env, trials, record=True, constrain=sharding.episode_constraint(
+        sharding.make_mesh(), trials))
+    if warm:
+        flight.warm(trial_key(0))
+    return flight
+
+
+def _actor(env, trials: int, policy: Policy | None):
+    """(rollout policy, initial carry) of `policy` (BUG2 when None), compiled for `trials`
+    episodes: a trained policy's `apply` serves every policy of its signature."""
+    fn, init = rollout_policy(env, policy)
+    if policy is None:  # BUG2 reads the env's state
+        fn = jax.jit(fn)
+        state, _, _ = jax.eval_shape(_flight(env, trials, warm=False).begin, trial_key(0))
+        zeros = jax.tree.map(lambda x: np.zeros(x.shape, x.dtype), state)
+        jax.block_until_ready(fn(None, zeros, init((trials,))))
+    else:  # on_obs(policy.apply), jitted over the observation
+        obs = np.zeros((trials, policy.obs_size), np.float32)
+        jax.block_until_ready(policy.apply(policy.params, obs, init((trials,))))
+    return fn, init
+
+
+def _fly(env, trials: int, policy: Policy | None, params, key) -> evaluation.EpisodeStats:
+    """One policy's trials stepped from Python (evaluation.Flight)."""
+    flight = _cached(_flight_key(env, trials), lambda: _flight(env, trials))
+    fn, init = _cached(_actor_key(env, trials, policy), lambda: _actor(env, trials, policy))
+    return flight.fly(fn, init, params, key)
 
 
 # Choosing a checkpoint on a validation set (eval.py --choose) -------------------------

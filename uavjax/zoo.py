@@ -4,6 +4,7 @@
 
     python -m uavjax.zoo list                      # the names, what each is, its figures
     python -m uavjax.zoo check [NAME ...]          # fly each on its manifest's trials, compare
+    python -m uavjax.zoo check --update [NAME ...] # record what this machine flies instead
     python -m uavjax.zoo rebuild NAME [--run-dir DIR]   # retrain it with its manifest's commands
     python -m uavjax.zoo add RUN_DIR NAME --command "python train.py ..." [--step N]
 
@@ -13,8 +14,10 @@ states or replay buffer), and its ONNX model `policy.onnx` (uavjax.export). Ever
 reads a run's policy reads it. `policies/manifest.json` has an entry per agent: approach,
 scenario, task, world family, the training command, seed, transitions, commit, CPU, the
 config, the files' SHA-256, and the evaluations it produced (`eval.py`'s protocol: the
-trials, their seed, success, collision and time-out rates, mean time), which `check` flies
-again: on the CPU that wrote them the same numbers, digit for digit.
+trials, their seed, success, collision and time-out rates, mean time) with the commit and
+CPU that flew them (`evaluated`), which `check` flies again: on that CPU at that code the
+same numbers, digit for digit. Another CPU, or a change of the evaluation's compiled code,
+may round a few trials otherwise; `check --update` then records what is flown now.
 """
 
 from __future__ import annotations
@@ -150,9 +153,11 @@ def figures(result) -> dict[str, float]:
             for k in ("success", "collision", "timeout", "time_all", "waypoint_pct")}
 
 
-def check(selected: list[str] | None = None) -> list[str]:
+def check(selected: list[str] | None = None, update: bool = False) -> list[str]:
     """Fly each shipped agent (or those `selected`) on its manifest's evaluations and its
-    files against their hashes; returns the differences (empty: all as shipped)."""
+    files against their hashes; returns the differences (empty: all as shipped). With
+    `update`, the figures flown replace the manifest's (with this commit and CPU as
+    `evaluated`) and only the files' differences are returned."""
     problems = []
     for name in selected or names():
         spec = entry(name)
@@ -160,6 +165,7 @@ def check(selected: list[str] | None = None) -> list[str]:
             path = ROOT / name / rel
             if not path.is_file() or sha256(path) != digest:
                 problems.append(f"{name}: {rel} is missing or differs from its SHA-256")
+        flown = []
         for ev in spec["evaluations"]:
             got = evaluate(name, ev["setting"], ev["trials"], ev["seed"])
             want = {k: ev[k] for k in got}
@@ -169,10 +175,24 @@ def check(selected: list[str] | None = None) -> list[str]:
                     f"{ev['seed']}: success {got['success']:.2f} (manifest "
                     f"{want['success']:.2f})")
             print(line, flush=True)
-            if got != want:
+            if got != want and not update:
                 problems.append(f"{name}, {ev['setting']}: {got} where the manifest has "
                                 f"{want}")
+            flown.append(ev | got)
+        if update:
+            _write_manifest(manifest() | {name: spec | {"evaluations": flown,
+                                                        "evaluated": _evaluated()}})
     return problems
+
+
+def _evaluated() -> dict[str, str]:
+    return {"commit": _commit(), "cpu": _cpu()}
+
+
+def _write_manifest(entries: dict[str, Any]) -> None:
+    tmp = MANIFEST.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"policies": entries}, indent=1) + "\n")
+    tmp.replace(MANIFEST)  # atomic: the manifest is the old one or the new one
 
 
 # add ------------------------------------------------------------------------------------
@@ -227,10 +247,8 @@ def add(run_dir: Path, name: str, command: str, step: int | None = None,
     for setting, trials, seed in evaluations:
         spec["evaluations"].append({"setting": setting, "trials": trials, "seed": seed}
                                    | evaluate(name, setting, trials, seed))
-    entries = manifest() | {name: spec}
-    tmp = MANIFEST.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"policies": entries}, indent=1) + "\n")
-    tmp.replace(MANIFEST)  # atomic: the manifest is the old one or the new one
+    spec["evaluated"] = _evaluated()
+    _write_manifest(manifest() | {name: spec})
     return spec
 
 
@@ -252,10 +270,15 @@ def _commit() -> str:
 
 
 def _cpu() -> str:
+    """The CPU's model name, with its family and model where they are known (two kinds of
+    AMD EPYC share the name)."""
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+        info = dict(line.split(":", 1) for line in Path("/proc/cpuinfo").read_text()
+                    .split("\n\n")[0].splitlines() if ":" in line)
+        info = {k.strip(): v.strip() for k, v in info.items()}
+        if "model name" in info:
+            return (f"{info['model name']} (family {info.get('cpu family', '?')}, model "
+                    f"{info.get('model', '?')})")
     except OSError:
         pass
     return platform.processor() or "unknown"
@@ -310,6 +333,9 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_parser("list", help="the shipped agents and their figures")
     p_check = sub.add_parser("check", help="fly the shipped agents on their manifest's trials")
     p_check.add_argument("names", nargs="*", help="default all")
+    p_check.add_argument("--update", action="store_true",
+                         help="record the figures flown here in the manifest instead of "
+                              "comparing (after a change that rounds the flights otherwise)")
     p_rebuild = sub.add_parser("rebuild", help="retrain a shipped agent from its manifest")
     p_rebuild.add_argument("name")
     p_rebuild.add_argument("--run-dir", type=Path, default=None,
@@ -344,10 +370,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     cli.enable_compilation_cache()
     if args.what == "check":
-        problems = cli.run(parser.prog, check, args.names)
+        problems = cli.run(parser.prog, check, args.names, args.update)
         for line in problems:
             print(f"differs: {line}")
-        print("all as shipped" if not problems else f"{len(problems)} differences")
+        print(f"{len(problems)} differences" if problems else "manifest updated"
+              if args.update else "all as shipped")
         return 1 if problems else 0
     if not args.run_dir.is_dir():
         cli.fail(parser.prog, f"run directory not found: {args.run_dir}")
