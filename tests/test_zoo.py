@@ -26,7 +26,7 @@ for _key in ("approach", "worlds"):
         if zoo.entry(_name)[_key] not in {zoo.entry(n)[_key] for n in GUARDED}:
             GUARDED.append(_name)
 KEYS = {"approach", "algo", "net", "scenario", "task", "worlds", "command", "seed",
-        "transitions", "commit", "cpu", "config", "files", "evaluations"}
+        "transitions", "commit", "cpu", "config", "files", "evaluations", "evaluated"}
 # What a shipped agent may lose on another CPU (XLA rounds its kernels differently there)
 # before the guard calls it broken.
 GUARD_MARGIN = 0.15
