@@ -7,6 +7,7 @@ import csv
 import dataclasses
 import json
 import re
+import threading
 
 import jax
 import numpy as np
@@ -158,6 +159,23 @@ def test_the_seeds_of_an_approach_fly_together_as_each_alone(tmp_path, stack):
         for x, y in zip(jax.tree.leaves(r.stats), jax.tree.leaves(alone.stats)):
             np.testing.assert_array_equal(x, y)
     assert not np.array_equal(together[0].stats.path, together[2].stats.path)
+
+
+def test_programs_compiled_ahead_are_each_settings_own(tmp_path):
+    """compile_ahead over two settings (time limits of 20 and 30 steps), then evaluate_all
+    of each: each setting flies its own env's programs (each path as long as its own
+    limit; the programs compile in a thread after the loop that asked for them)."""
+    policy = load_policy(fake_run(tmp_path / "run", env=STUB))
+    envs = [StubEnv(dataclasses.replace(STUB, episode_length=n)) for n in (20, 30)]
+    entries = [(policy, tmp_path / "run")]
+    gate = threading.Event()  # the compiles start once compile_ahead has returned
+    protocol.compile_ahead([], stack=False)  # makes the thread
+    protocol._POOL.submit(gate.wait)
+    protocol.compile_ahead([(env, 6, entries) for env in envs], stack=False)
+    gate.set()
+    for env in envs:
+        for r in protocol.evaluate_all(env, 6, 0, entries, stack=False):
+            assert r.stats.path.shape == (env.episode_length + 1, 6, 3)
 
 
 def test_protocol_metrics_files_and_figure_agree_trial_by_trial(tmp_path):
