@@ -165,11 +165,13 @@ class Flight:
         begin, advance = _programs(env, num_episodes, self.limit, record, constrain)
         self.begin, self.advance = jax.jit(begin), jax.jit(advance, donate_argnums=4)
 
-    def warm(self, key: jax.Array) -> None:
-        """Compile both programs (one reset and one step with zero actions)."""
+    def warm(self, key: jax.Array):
+        """Compile both programs (one reset and one step with zero actions); returns the
+        reset's state (to compile a policy on)."""
         state, done, stats = self.begin(key)
         jax.block_until_ready(self.advance(jnp.int32(0), state,
                                            jnp.zeros((self.num_episodes, 3)), done, stats))
+        return state
 
     def fly(self, policy: RolloutPolicy, init_carry: Callable[[tuple[int, ...]], Any],
             params, key: jax.Array) -> EpisodeStats:

@@ -178,17 +178,35 @@ def compile_ahead(jobs: list[tuple[Any, int, list[tuple[Policy | None, Any]]]],
     global _POOL
     _POOL = _POOL or concurrent.futures.ThreadPoolExecutor(1, "uavjax-compile")
     for env, trials, entries in jobs:
+        policies = {}  # a flight's policies to compile: one per actor key
         for key, members, args in _calls(env, trials, 0, entries, stack):
             policy = entries[members[0]][0]
-            if key[3] is not None:
-                if key not in _ROLLOUTS and key not in _AHEAD:
-                    _AHEAD[key] = _POOL.submit(_compile, env, trials, policy, key[3], args)
-                continue
-            for part, make, *make_args in ((_flight_key(env, trials), _flight, env, trials),
-                                           (_actor_key(env, trials, policy), _actor, env,
-                                            trials, policy)):
-                if part not in _ROLLOUTS and part not in _AHEAD:
-                    _AHEAD[part] = _POOL.submit(make, *make_args)
+            if key[3] is None:
+                policies[_actor_key(env, trials, policy)] = policy
+            elif key not in _ROLLOUTS and key not in _AHEAD:
+                _AHEAD[key] = _POOL.submit(lambda *a: {a[0]: _compile(*a[1:])}, key, env,
+                                           trials, policy, key[3], args)
+        todo = {k: p for k, p in policies.items() if k not in _ROLLOUTS and k not in _AHEAD}
+        flight = _flight_key(env, trials)
+        if todo or (policies and flight not in _ROLLOUTS and flight not in _AHEAD):
+            future = _POOL.submit(_prepare, env, trials, list(todo.values()))
+            for k in [flight, *todo]:
+                _AHEAD.setdefault(k, future)
+
+
+def _prepare(env, trials: int, policies: list[Policy | None]) -> dict[tuple, Any]:
+    """A setting's flight (compiled, or the one compiled before) and each of `policies`
+    compiled on its first state (the arguments, shardings included, of its calls)."""
+    key = _flight_key(env, trials)
+    flight = _ROLLOUTS[key] if key in _ROLLOUTS else _flight(env, trials)
+    state = flight.warm(trial_key(0))
+    parts = {key: flight}
+    for policy in policies:
+        fn, init = _actor(env, trials, policy)
+        jax.block_until_ready(fn(None if policy is None else policy.params, state,
+                                 init((trials,))))
+        parts[_actor_key(env, trials, policy)] = fn, init
+    return parts
 
 
 def _calls(env, trials: int, seed: int, entries, stack: bool | None
@@ -329,10 +347,14 @@ def _compiled(key: tuple, env, policy: Policy | None, args):
 
 
 def _cached(key: tuple, make):
-    """What `make()` made for `key`: before, in compile_ahead's thread, or now."""
+    """What `make()` made for `key`: before, in compile_ahead's thread (whose job may have
+    made more than it), or now."""
     if key not in _ROLLOUTS:
         ahead = _AHEAD.pop(key, None)
-        _ROLLOUTS[key] = ahead.result() if ahead is not None else make()
+        if ahead is not None:
+            _ROLLOUTS.update(ahead.result())
+        if key not in _ROLLOUTS:
+            _ROLLOUTS[key] = make()
     return _ROLLOUTS[key]
 
 
@@ -346,28 +368,18 @@ def _actor_key(env, trials: int, policy: Policy | None) -> tuple:
             else ("bug2", type(env).__name__, env.config, trials))
 
 
-def _flight(env, trials: int, warm: bool = True) -> evaluation.Flight:
-    """The env's compiled programs for `trials` episodes (trials split over the devices)."""
-    flight = evaluation.Flight(env, trials, record=True, constrain=sharding.episode_constraint(
+def _flight(env, trials: int) -> evaluation.Flight:
+    """The env's programs for `trials` episodes (trials split over the devices), compiled
+    at their first call."""
+    return evaluation.Flight(env, trials, record=True, constrain=sharding.episode_constraint(
         sharding.make_mesh(), trials))
-    if warm:
-        flight.warm(trial_key(0))
-    return flight
 
 
 def _actor(env, trials: int, policy: Policy | None):
-    """(rollout policy, initial carry) of `policy` (BUG2 when None), compiled for `trials`
-    episodes: a trained policy's `apply` serves every policy of its signature."""
+    """(jitted rollout policy, initial carry) of `policy` (BUG2 when None), compiled at its
+    first call: a trained policy's `apply` serves every policy of its signature."""
     fn, init = rollout_policy(env, policy)
-    if policy is None:  # BUG2 reads the env's state
-        fn = jax.jit(fn)
-        state, _, _ = jax.eval_shape(_flight(env, trials, warm=False).begin, trial_key(0))
-        zeros = jax.tree.map(lambda x: np.zeros(x.shape, x.dtype), state)
-        jax.block_until_ready(fn(None, zeros, init((trials,))))
-    else:  # on_obs(policy.apply), jitted over the observation
-        obs = np.zeros((trials, policy.obs_size), np.float32)
-        jax.block_until_ready(policy.apply(policy.params, obs, init((trials,))))
-    return fn, init
+    return (jax.jit(fn) if policy is None else fn), init  # on_obs(jitted apply)
 
 
 def _fly(env, trials: int, policy: Policy | None, params, key) -> evaluation.EpisodeStats:
