@@ -155,8 +155,10 @@ class Flight:
     control step with the episodes' bookkeeping) compiled once for an env and an episode
     count, the policy's apart, so that every policy flown in one env shares the env's
     compiled code (the env is nearly all of a rollout's compile time). `fly(policy,
-    init_carry, params, key)` gives the stats `make_rollout`'s program gives, and stops
-    stepping once every episode has ended."""
+    init_carry, params, key)` flies the episodes of `make_rollout`'s program, with its
+    bookkeeping, and stops stepping once every episode has ended; its numbers are that
+    program's but for the last bits that XLA rounds otherwise where it fuses the policy with
+    the env's step."""
 
     def __init__(self, env: UAVNavEnv, num_episodes: int, max_steps: int | None = None,
                  record: bool = False, constrain: Callable[[Any], Any] | None = None):
