@@ -159,8 +159,8 @@ def check(selected: list[str] | None = None, update: bool = False) -> list[str]:
     `update`, the figures flown replace the manifest's (with this commit and CPU as
     `evaluated`) and only the files' differences are returned."""
     problems = []
-    for name in selected or names():
-        spec = entry(name)
+    specs = {name: entry(name) for name in selected or names()}  # unknown names: before any
+    for name, spec in specs.items():
         for rel, digest in spec["files"].items():
             path = ROOT / name / rel
             if not path.is_file() or sha256(path) != digest:
