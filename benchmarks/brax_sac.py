@@ -1,6 +1,11 @@
 """brax's own SAC (MLP) on the uavjax environment: a learnability check, not a paper approach.
 
-    python benchmarks/brax_sac.py --scenario 1 --no-wind --total-steps 300000 --seed 0
+    python benchmarks/brax_sac.py                       # scenario 2, wind on: the yardstick
+    python benchmarks/brax_sac.py --scenario 1 --no-wind --total-steps 300000 --seed 1
+
+By default it trains on train.py's task (scenario-2 navigation, wind on, episodes of 500
+control steps) for 1 M transitions and evaluates every 1/30 of them (about train.py's
+--eval-every).
 
 Prints the periodic deterministic evaluation (64 episodes) with the wall-clock time and,
 with --run-dir, writes it to RUN_DIR/progress.csv in train.py's column names, so that
@@ -24,10 +29,11 @@ def main(argv: list[str] | None = None) -> int:
     env_options = cli.add_config_arguments(parser, EnvConfig, only=("scenario", "task", "wind"),
                                            title="environment")
     parser.add_argument("--seed", type=cli.integer, default=0, help="seed (default 0)")
-    parser.add_argument("--total-steps", type=cli.positive_int, default=300_000)
-    parser.add_argument("--episode-length", type=cli.positive_int, default=150)
+    parser.add_argument("--total-steps", type=cli.positive_int, default=1_000_000)
+    parser.add_argument("--episode-length", type=cli.positive_int, default=500)
     parser.add_argument("--num-envs", type=cli.positive_int, default=64)
-    parser.add_argument("--num-evals", type=cli.positive_int, default=6)
+    parser.add_argument("--num-evals", type=cli.positive_int, default=31,
+                        help="evaluations, the first before training (default 31)")
     parser.add_argument("--run-dir", type=Path, default=None,
                         help="write progress.csv here (step, wall_s, eval_success, ...)")
     args = parser.parse_args(argv)

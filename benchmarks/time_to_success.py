@@ -3,7 +3,7 @@ periodic evaluation first reaches a success (default 0.9), per seed.
 
     python benchmarks/time_to_success.py -- --algo td3                 # the default command
     python benchmarks/time_to_success.py --seeds 0,1,2 -- --algo sac   # a group of seeds
-    python benchmarks/time_to_success.py --brax -- --scenario 2        # brax's SAC, one seed
+    python benchmarks/time_to_success.py --brax                        # brax's SAC, the yardstick
 
 Runs the command (train.py, or benchmarks/brax_sac.py with --brax) in a subprocess into a
 fresh run folder, watches each seed's progress.csv as it grows (the wall clock of every row

@@ -4,9 +4,9 @@ run discovery and the result files (the tables they make: uavjax.report).
 Every approach of a setting flies the same trials: one key (from the seed) gives the same
 targets and wind to all of them. The 100 trials fly side by side, batched: on a CPU stepped
 from Python with the env's compiled programs shared by every policy of the setting
-(`uavjax.evaluation.Flight`), on an accelerator the seeds of an approach stacked in one
-jitted rollout (`uavjax.evaluation.make_rollout`). `eval.py` (uavjax.eval_modes) is the
-command line over this module.
+(`uavjax.evaluation.Flight`), several policies at once in threads, on an accelerator the
+seeds of an approach stacked in one jitted rollout (`uavjax.evaluation.make_rollout`).
+`eval.py` (uavjax.eval_modes) is the command line over this module.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import dataclasses
 import functools
 import json
 import math
+import os
 import subprocess
 import time
 from pathlib import Path
@@ -150,22 +151,41 @@ def evaluate_all(env, trials: int, seed: int,
     the same trials, the policies of one kind (Policy.signature: the seeds or checkpoints
     of one approach) with one compiled program. With `stack` (default: on an accelerator,
     where a batch of more episodes costs little more) they fly in one call, their params
-    stacked and the rollout vmapped over them; otherwise one after another, stepped from
-    Python with the env's programs shared by every policy of the setting (evaluation.Flight).
+    stacked and the rollout vmapped over them; otherwise each on its own, stepped from
+    Python with the env's programs shared by every policy of the setting (evaluation.Flight),
+    as many at once as the CPU has cores (one flight's small steps leave cores idle).
     Either way each policy's trials are those it flies alone."""
     for policy, run_dir in entries:
         if policy is not None:
             check_policy(policy, env, run_dir)
-    results: dict[int, Result] = {}
-    for key, members, args in _calls(env, trials, seed, entries, stack):
+    calls = _calls(env, trials, seed, entries, stack)
+    programs, waits = [], []
+    for key, members, args in calls:  # compiled (or awaited) here, flown below
         tic = time.time()
         policy = entries[members[0]][0]
-        stats = jax.device_get(_compiled(key, env, policy, args)(*args) if key[3] is not None
-                               else _fly(env, trials, policy, *args))
-        wall = round((time.time() - tic) / len(members), 1)
+        programs.append(_compiled(key, env, policy, args) if key[3] is not None
+                        else _flight_programs(env, trials, policy))
+        waits.append(time.time() - tic)
+
+    def fly(i: int):
+        tic = time.time()
+        (key, _, args), program = calls[i], programs[i]
+        stats = program(*args) if key[3] is not None else program[0].fly(*program[1:], *args)
+        return jax.device_get(stats), waits[i] + time.time() - tic
+
+    flights = all(key[3] is None for key, _, _ in calls)
+    workers = min(len(calls), os.cpu_count() or 1) if flights else 1
+    # BUG2's flight (its planner the slowest policy) first, so that it does not end alone
+    order = sorted(range(len(calls)), key=lambda i: calls[i][0][2] is not None)
+    with concurrent.futures.ThreadPoolExecutor(max(workers, 1), "uavjax-fly") as pool:
+        flown = dict(zip(order, pool.map(fly, order)))
+    flown = [flown[i] for i in range(len(calls))]
+    results: dict[int, Result] = {}
+    for (key, members, _), (stats, wall) in zip(calls, flown):
         for k, i in enumerate(members):
             s = stats if key[3] is None else jax.tree.map(lambda x, k=k: x[k], stats)
-            results[i] = _result(env, trials, seed, *entries[i], s, wall)
+            results[i] = _result(env, trials, seed, *entries[i], s,
+                                 round(wall / len(members), 1))
     return [results[i] for i in range(len(entries))]
 
 
@@ -382,11 +402,12 @@ def _actor(env, trials: int, policy: Policy | None):
     return (jax.jit(fn) if policy is None else fn), init  # on_obs(jitted apply)
 
 
-def _fly(env, trials: int, policy: Policy | None, params, key) -> evaluation.EpisodeStats:
-    """One policy's trials stepped from Python (evaluation.Flight)."""
+def _flight_programs(env, trials: int, policy: Policy | None):
+    """(flight, jitted rollout policy, initial carry) that fly `policy`'s trials stepped from
+    Python (evaluation.Flight): compiled before, being compiled ahead, or made now."""
     flight = _cached(_flight_key(env, trials), lambda: _flight(env, trials))
     fn, init = _cached(_actor_key(env, trials, policy), lambda: _actor(env, trials, policy))
-    return flight.fly(fn, init, params, key)
+    return flight, fn, init
 
 
 # Choosing a checkpoint on a validation set (eval.py --choose) -------------------------
