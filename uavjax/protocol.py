@@ -164,22 +164,21 @@ def evaluate_all(env, trials: int, seed: int,
         tic = time.time()
         policy = entries[members[0]][0]
         programs.append(_compiled(key, env, policy, args) if key[3] is not None
-                        else _flight_programs(env, trials, policy))
+                        else _stepped_rollout(env, trials, policy))
         waits.append(time.time() - tic)
 
     def fly(i: int):
         tic = time.time()
-        (key, _, args), program = calls[i], programs[i]
-        stats = program(*args) if key[3] is not None else program[0].fly(*program[1:], *args)
-        return jax.device_get(stats), waits[i] + time.time() - tic
+        stats = jax.device_get(programs[i](*calls[i][2]))
+        return stats, waits[i] + time.time() - tic
 
     flights = all(key[3] is None for key, _, _ in calls)
     workers = min(len(calls), os.cpu_count() or 1) if flights else 1
     # BUG2's flight (its planner the slowest policy) first, so that it does not end alone
     order = sorted(range(len(calls)), key=lambda i: calls[i][0][2] is not None)
     with concurrent.futures.ThreadPoolExecutor(max(workers, 1), "uavjax-fly") as pool:
-        flown = dict(zip(order, pool.map(fly, order)))
-    flown = [flown[i] for i in range(len(calls))]
+        futures = {i: pool.submit(fly, i) for i in order}
+        flown = [futures[i].result() for i in range(len(calls))]
     results: dict[int, Result] = {}
     for (key, members, _), (stats, wall) in zip(calls, flown):
         for k, i in enumerate(members):
@@ -402,12 +401,12 @@ def _actor(env, trials: int, policy: Policy | None):
     return (jax.jit(fn) if policy is None else fn), init  # on_obs(jitted apply)
 
 
-def _flight_programs(env, trials: int, policy: Policy | None):
-    """(flight, jitted rollout policy, initial carry) that fly `policy`'s trials stepped from
-    Python (evaluation.Flight): compiled before, being compiled ahead, or made now."""
+def _stepped_rollout(env, trials: int, policy: Policy | None):
+    """`rollout(params, key) -> EpisodeStats` of `policy`'s trials stepped from Python
+    (evaluation.Flight.fly), its programs compiled before, being compiled ahead, or made now."""
     flight = _cached(_flight_key(env, trials), lambda: _flight(env, trials))
     fn, init = _cached(_actor_key(env, trials, policy), lambda: _actor(env, trials, policy))
-    return flight, fn, init
+    return functools.partial(flight.fly, fn, init)
 
 
 # Choosing a checkpoint on a validation set (eval.py --choose) -------------------------
