@@ -54,9 +54,6 @@ def _parser() -> tuple[cli.Parser, list[str]]:
     parser.add_argument("--devices", type=cli.positive_int, default=None, metavar="N",
                         help="split the batch over the first N devices (default all: one on "
                              "a plain CPU; uavjax.sharding)")
-    parser.add_argument("--distributed", action="store_true",
-                        help="multi-host: call jax.distributed.initialize() first (cluster "
-                             "settings from the environment)")
     names = cli.add_config_arguments(parser, TrainConfig, title="training options",
                                      presets=preset_values())
     return parser, names
@@ -68,10 +65,6 @@ def main(argv: list[str] | None = None) -> int:
 
     from uavjax import launch
 
-    if args.distributed:
-        import jax
-
-        jax.distributed.initialize()
     cli.enable_compilation_cache()
     request = launch.TrainRequest(
         options=cli.given_options(args, names), approach=args.approach, preset=args.preset,

@@ -170,13 +170,15 @@ def test_bench_compare_reads_train_options_and_alternates_two_trainers():
 
 def test_every_config_field_is_an_option_with_its_help_and_default(capsys):
     parser, names = train_py._parser()
-    env_fields = [f"env.{n}" for n in EnvConfig.__dataclass_fields__
-                  if n != "held_out_worlds"]  # the evaluation's to set, not train.py's
+    evaluation = {"held_out_worlds", "lidar_bias", "dropout_reads", "stuck_beam",
+                  "target_noise_std", "blocked_targets"}  # eval.py's settings
+    env_fields = [f"env.{n}" for n in EnvConfig.__dataclass_fields__ if n not in evaluation]
     train_fields = [n for n in TrainConfig.__dataclass_fields__ if n != "env"]
     assert sorted(names) == sorted(train_fields + env_fields)
     text = " ".join(parser.format_help().split())
     for snippet in ("--updates-per-step UPDATES_PER_STEP", "(default 500,000)",
-                    "--wind-sigma WIND_SIGMA", "--no-wind", "--target-z-range X X",
+                    "--wind-sigma WIND_SIGMA", "--wind, --no-wind Ornstein-Uhlenbeck wind",
+                    "--target-z-range X X",
                     "(default 0.5 4.0)", "0.7 times the top speed",
                     "(default 0.005; 3DDC-D 0.02; 3DDC-S 0.02)",
                     "(default 0.0003; 3DDC-D 0.001; 3DDC-S 0.001)",

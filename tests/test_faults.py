@@ -94,13 +94,20 @@ def test_bad_fault_settings_are_one_line(fields, message):
         envs.EnvConfig(**fields)
 
 
-def test_bad_fault_options_exit_2(capsys):
+def test_bad_fault_options_exit_2_and_the_evaluation_faults_are_eval_s(tmp_path, capsys):
+    """train.py offers the faults a run trains with (--preset randomised's); the others
+    (a bias, a stuck beam, what a dropped beam reads, target noise) are eval.py's."""
+    import eval as eval_cli
     import train as train_py
 
     assert "beam_dropout must be a probability" in one_line_exit_2(
         train_py.main, ["--beam-dropout", "2"], capsys)
+    for option in ("--stuck-beam", "--lidar-bias", "--target-noise-std", "--dropout-reads"):
+        assert f"unrecognized arguments: {option}" in one_line_exit_2(
+            train_py.main, [option, "1"], capsys)
     assert "stuck_beam must be a beam index" in one_line_exit_2(
-        train_py.main, ["--stuck-beam", "-1"], capsys)
+        eval_cli.main, ["--approach", "bug2", "--stuck-beam", "-1", "--out",
+                        str(tmp_path / "out")], capsys)
 
 
 def test_eval_offers_every_fault_and_names_its_files(capsys):

@@ -156,36 +156,3 @@ def test_auto_reset_is_a_full_reset_with_fresh_wind(windy2):
         np.testing.assert_allclose(s.info[key], fresh.info[key], rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(s.obs, fresh.obs, rtol=1e-5, atol=1e-6)
     assert len({tuple(np.asarray(w)) for w in s.info["wind"]}) == WRAPPED_ENVS
-
-
-def test_progress_reward_is_the_distance_closed_and_off_changes_nothing():
-    """--progress-reward k: each step's reward gains k times the distance to its target
-    that it closed (negative where it opened it), so an episode's shaping sums to k (d_start
-    - d_end); on a waypoint arrival the next step measures against the next target. Off
-    (the paper's reward), the env's state has no shaping entry and its rewards are 0 / 100 /
-    -10 as before."""
-    plain = jitted(1, "nav", False)
-    shaped = jitted(1, "nav", False, progress_reward=5.0)
-    s = shaped.reset(jax.random.PRNGKey(3))
-    d0, total = float(s.metrics["distance"]), 0.0
-    forward = jnp.array([1.0, 0.0, 0.0])
-    for _ in range(12):
-        s = shaped.step(s, forward)
-        total += float(s.reward)
-        assert float(s.reward) == pytest.approx(float(s.metrics["reward/progress"]))
-    assert not float(s.done)
-    assert total == pytest.approx(5.0 * (d0 - float(s.metrics["distance"])), abs=1e-4)
-    p = plain.reset(jax.random.PRNGKey(3))
-    assert "target_distance" not in p.info and "reward/progress" not in p.metrics
-    np.testing.assert_array_equal(p.obs, shaped.reset(jax.random.PRNGKey(3)).obs)
-    assert float(plain.step(p, forward).reward) == 0.0
-    w = jitted(2, "waypoint", False, progress_reward=5.0)
-    s = w.reset(jax.random.PRNGKey(0))
-    first, second = np.asarray(WAYPOINTS[2][0]), np.asarray(WAYPOINTS[2][1])
-    s = place(w, s, first - [0.0, 0.0, 0.1])
-    s = s.replace(info={**s.info, "target_distance": jnp.float32(0.1)})
-    s = w.step(s, HOVER)  # arrives at the first waypoint: the target moves on
-    assert float(s.metrics["arrivals"]) == 1.0
-    pos = np.asarray(s.data.qpos[:3])
-    assert float(s.info["target_distance"]) == pytest.approx(
-        float(np.linalg.norm(second - pos)), abs=1e-5)

@@ -13,7 +13,6 @@ import pytest
 
 import train as train_py
 import uavjax
-import uavjax.envs as envs
 from conftest import learning_config
 from test_cli import as_options, one_line_exit_2
 from stub_env import CONFIG as STUB
@@ -124,8 +123,7 @@ def test_same_seed_same_run_other_seed_other_run(tmp_path):
     assert "episodes.csv differs" in reliability._same_run(tmp_path / "a", tmp_path / "c")
 
 
-SCHEDULE = (Stage(0, target_xy_range=0.15, expl_noise_max=0.4),
-            Stage(256, fresh_buffer=True, warmup=64))
+SCHEDULE = (Stage(0, target_xy_range=0.15), Stage(256, fresh_buffer=True, warmup=64))
 
 
 def test_a_schedules_stage_configs_and_bad_schedules():
@@ -135,14 +133,15 @@ def test_a_schedules_stage_configs_and_bad_schedules():
     assert [cfg.stage_at(s) for s in (0, 255, 256, 10_000)] == [0, 0, 1, 1]
     assert TINY.stage_at(0) is None and cfg.stage_config(None) == TINY
     near, after = cfg.stage_config(0), cfg.stage_config(1)
-    assert (near.env.target_xy_range, near.expl_noise_max, near.learning_starts) == (
-        0.15, 0.4, TINY.learning_starts)
-    assert (after.env, after.expl_noise_max, after.learning_starts) == (TINY.env, None, 320)
+    assert (near.env.target_xy_range, near.learning_starts) == (0.15, TINY.learning_starts)
+    assert dataclasses.replace(near, env=TINY.env, learning_starts=0) == \
+        dataclasses.replace(TINY, learning_starts=0)
+    assert (after.env, after.learning_starts) == (TINY.env, 320)
     assert TrainConfig.from_json(cfg.to_json()) == cfg  # the stages in config.json
     with pytest.raises(ValueError, match="increasing steps"):
         dataclasses.replace(TINY, schedule=SCHEDULE[::-1])
-    with pytest.raises(ValueError, match="blocked_targets needs obstacles"):
-        dataclasses.replace(TINY, schedule=(Stage(0, blocked_targets=0.5),))
+    with pytest.raises(ValueError, match="target_xy_range must be in"):
+        dataclasses.replace(TINY, schedule=(Stage(0, target_xy_range=9.0),))
     with pytest.raises(ValueError, match="warmup must be a non-negative integer"):
         Stage(10, warmup=-1)
 
@@ -188,15 +187,26 @@ def test_a_schedule_trains_its_stages_and_evaluates_the_task(tmp_path):
         np.testing.assert_array_equal(x, y)
 
 
-def test_blocked_targets_weight_training_and_the_evaluation_flies_the_task():
-    """An env option of the training distribution: the periodic evaluation's env is the
-    run's without it."""
-    env = envs.EnvConfig(blocked_targets=0.5)
-    trainer = training.make_trainer(dataclasses.replace(TINY, env=env))
-    assert trainer.env.config.blocked_targets == 0.5
-    assert trainer.eval_env.config == dataclasses.replace(env, blocked_targets=0.0)
-    plain = training.make_trainer(TINY, StubEnv())
-    assert plain.eval_env is plain.env
+def test_a_config_of_an_earlier_version_loads_where_its_removed_fields_changed_nothing():
+    """Fields since removed (of the run, its env and its stages) are dropped at the value
+    at which they changed nothing; at another value the run is refused in one line."""
+    data = TINY.to_json() | {"her_ratio": 0.0, "her_horizon": 5}
+    data["env"] = data["env"] | {"progress_reward": 0.0, "riser_clearance": 1.0}
+    data["schedule"] = [{"start": 0, "target_xy_range": 2.0, "blocked_targets": None,
+                         "expl_noise_max": None, "fresh_buffer": False, "warmup": 0}]
+    assert TrainConfig.from_json(data) == dataclasses.replace(
+        TINY, schedule=(Stage(0, target_xy_range=2.0),))
+    for where, name, value in (("env", "progress_reward", 5.0),
+                               ("schedule", "blocked_targets", 0.5), (None, "her_ratio", 0.8)):
+        bad = TrainConfig.to_json(TINY)
+        if where == "env":
+            bad["env"] = bad["env"] | {name: value}
+        elif where == "schedule":
+            bad["schedule"] = [{"start": 0, name: value}]
+        else:
+            bad[name] = value
+        with pytest.raises(ValueError, match=f"trained with {name}={value!r}, an option"):
+            TrainConfig.from_json(bad)
 
 
 def test_a_stop_request_stops_before_the_next_chunk(tmp_path, monkeypatch):

@@ -14,6 +14,7 @@ from mujoco import mjx
 import uavjax.envs as envs
 from test_lidar import c_ranges, random_poses
 from uavjax.envs import scene, worlds
+from uavjax.envs.config import OBSTACLE_CLEARANCE
 
 N = 12  # layouts per test
 
@@ -86,8 +87,8 @@ def test_starts_and_targets_keep_clear_of_every_obstacle():
     start = np.asarray(state.pipeline_state.qpos[:, :2])
     target = np.asarray(state.info["target"][:, :2])
     clear = jax.vmap(worlds.clearance)
-    assert np.all(np.asarray(clear(layout, jnp.asarray(start))) > cfg.obstacle_clearance)
-    assert np.all(np.asarray(clear(layout, jnp.asarray(target))) > cfg.obstacle_clearance)
+    assert np.all(np.asarray(clear(layout, jnp.asarray(start))) > OBSTACLE_CLEARANCE)
+    assert np.all(np.asarray(clear(layout, jnp.asarray(target))) > OBSTACLE_CLEARANCE)
     assert np.all(np.asarray(state.obs[:, :20]).min(1) > cfg.collision_range)  # no crash at t=0
     # obstacles inside the walls, and apart from each other
     a = layout.active

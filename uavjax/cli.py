@@ -85,14 +85,17 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type,
     """One `--field-name` option per field of the config dataclass `cls`, with the field's
     help, type and choices; a nested config's fields become options of their own group
     (flat names: `--scenario`, not `--env.scenario`). Unset options parse to None. Returns
-    the dotted names added ("algo", "env.scenario", ...); `defaults` overrides the default
-    shown in the help; `presets` ({field: {preset: value}}) adds the presets' values."""
+    the dotted names added ("algo", "env.scenario", ...); `only` names the fields to offer
+    (default: those that train.py offers, every field but the evaluation settings, option's
+    `train=False`); `defaults` overrides the default shown in the help; `presets` ({field:
+    {preset: value}}) adds the presets' values."""
     group = parser.add_argument_group(title or f"{cls.__name__} options")
     hints = field_types(cls)
     added = []
     for f in dataclasses.fields(cls):
-        if (only is not None and f.name not in only) or not f.metadata.get("cli", True):
-            continue
+        if not f.metadata.get("cli", True) or (
+                f.name not in only if only is not None else not f.metadata.get("train", True)):
+            continue  # a field named in `only`; without it, every field train.py offers
         hint, optional = base_type(hints[f.name])
         if dataclasses.is_dataclass(hint):
             nested = add_config_arguments(parser, hint, title=f"{hint.__name__} options "
@@ -112,10 +115,8 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type,
                                + "}", help=f"{help_text} ({'; '.join(shown)})", **kw)
             added.append(f.name)
             continue
-        if hint is bool:  # --name / --no-name
-            group.add_argument(flag("no_" + f.name), action="store_const", const=False,
-                               dest=f.name, help=f"off: {help_text}")
-            kw.update(action="store_const", const=True)
+        if hint is bool:  # --name / --no-name, one entry of the help
+            kw["action"] = argparse.BooleanOptionalAction
         elif typing.get_origin(hint) is tuple:
             whole = typing.get_args(hint)[0] is int
             kw.update(type=integer if whole else finite_float, nargs=len(typing.get_args(hint)),
@@ -171,6 +172,8 @@ def _choice(choices: tuple):
 
 
 def _shown(value: Any) -> str:
+    if isinstance(value, bool):
+        return "on" if value else "off"
     if isinstance(value, tuple):
         return " ".join(map(str, value))
     if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10_000:

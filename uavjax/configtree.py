@@ -19,11 +19,14 @@ from uavjax.errors import UsageError
 
 
 def option(default: Any, help: str, choices: tuple | None = None,  # noqa: A002
-           cli: bool = True, names: dict[str, Any] | None = None, **kw) -> Any:
+           cli: bool = True, names: dict[str, Any] | None = None, train: bool = True,
+           **kw) -> Any:
     """A dataclass field with its help text (and, for the command line, its choices; with
     `cli=False` a field that the scripts set themselves and train.py does not offer; with
-    `names`, values the command line gives by name)."""
-    meta = {"help": help, "cli": cli} | ({"choices": choices} if choices is not None else {})
+    `train=False` a setting of an evaluation, which eval.py offers and train.py does not;
+    with `names`, values the command line gives by name)."""
+    meta = {"help": help, "cli": cli, "train": train} | (
+        {"choices": choices} if choices is not None else {})
     if names is not None:
         meta["names"] = names
     if isinstance(default, (list, dict, set)) or dataclasses.is_dataclass(default):

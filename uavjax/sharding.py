@@ -14,10 +14,7 @@ jitted code is unchanged and XLA's partitioner (GSPMD) places the work and the c
 
 The numbers equal the single-device run's up to float32 rounding: a sum split over devices
 adds its parts in another order (tests/test_sharding.py measures it on two forced CPU
-devices). Multi-host: `python train.py --distributed` calls `jax.distributed.initialize()`
-first (coordinator, process count and id from the cluster's environment, e.g. SLURM or
-JAX_COORDINATOR_ADDRESS), after which `jax.devices()` spans every host; untried here, as it
-needs several machines.
+devices). One host only: a run's logs and checkpoints are written by one process.
 """
 
 from __future__ import annotations
@@ -101,9 +98,5 @@ def episode_constraint(mesh: Mesh | None, episodes: int) -> Callable[[Any], Any]
 
 
 def fetch(tree: Any) -> Any:
-    """numpy copies of (possibly sharded) arrays; across hosts, gathered from every process."""
-    if jax.process_count() > 1:
-        from jax.experimental import multihost_utils
-
-        return multihost_utils.process_allgather(tree, tiled=True)
+    """numpy copies of (possibly sharded) arrays."""
     return jax.device_get(tree)

@@ -92,14 +92,9 @@ class Trainer:
         self.chunk = jax.jit(self._chunk, donate_argnums=0)
         self._init_jit = jax.jit(self._init)
         self._fresh_jit = jax.jit(self._fresh, donate_argnums=0)
-        # The periodic evaluation of every seed's actor on its own episode set, in the task's
-        # env: blocked_targets weights the training targets only.
-        self.eval_env = self.env
-        if getattr(getattr(self.env, "config", None), "blocked_targets", 0):
-            self.eval_env = type(self.env)(dataclasses.replace(self.env.config,
-                                                               blocked_targets=0.0))
+        # The periodic evaluation of every seed's actor on its own episode set.
         self.evaluate = jax.jit(jax.vmap(evaluation.make_rollout(
-            self.eval_env, evaluation.on_obs(self.policy), self.agent.initial_carry,
+            self.env, evaluation.on_obs(self.policy), self.agent.initial_carry,
             cfg.eval_episodes,
             constrain=sharding.episode_constraint(self.mesh, cfg.eval_episodes))))
 
@@ -427,7 +422,7 @@ def _execute(run: Run, progress: bool, env: envs.UAVNavEnv | None,
     """`execute` of the seeds that train.
 
     With a schedule, each chunk runs in the compiled chunk of the stage that holds its first
-    step (a stage's env and noise; its fresh replay buffer at its first chunk). With
+    step (a stage's env; its fresh replay buffer at its first chunk). With
     `stop_success`, a seed whose evaluation has held it `stop_evals` times in a row ends
     there (the checkpoint of that step its last, `stopped` in its progress.csv) and leaves
     the group's state; the others go on."""

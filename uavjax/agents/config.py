@@ -13,6 +13,7 @@ import math
 from typing import Any
 
 from uavjax.configtree import from_dict, option, to_dict
+from uavjax.envs.config import REMOVED_FIELDS as REMOVED_ENV_FIELDS
 from uavjax.envs.config import EnvConfig
 from uavjax.errors import UsageError
 
@@ -35,9 +36,13 @@ PAPER_BUDGETS = {
 }
 # Fields of earlier uavjax versions, and the value at which a run of theirs trained as this
 # version does (from_json drops them there and refuses a run that used them otherwise).
-REMOVED_FIELDS = {"her_ratio": 0.0, "her_horizon": None, "expl_noise_corr": 0.0,
+# ANY: the field was moot at every value.
+ANY = object()
+REMOVED_FIELDS = {"her_ratio": 0.0, "her_horizon": ANY, "expl_noise_corr": 0.0,
                   "critic_layer_norm": False, "curriculum_steps": 0,
-                  "curriculum_xy_range": None}
+                  "curriculum_xy_range": ANY}
+# ... and of a schedule's stages.
+REMOVED_STAGE_FIELDS = {"blocked_targets": None, "expl_noise_max": None}
 _f = option  # short, for the many fields below
 
 
@@ -49,8 +54,6 @@ class Stage:
 
     start: int = _f(0, "transitions at which the stage begins")
     target_xy_range: float | None = _f(None, "the env's target_xy_range in this stage")
-    blocked_targets: float | None = _f(None, "the env's blocked_targets in this stage")
-    expl_noise_max: float | None = _f(None, "td3/ddpg: expl_noise_max in this stage")
     fresh_buffer: bool = _f(False, "start the stage with an empty replay buffer")
     warmup: int = _f(0, "transitions of uniform random actions from the stage's start on, "
                      "before learning goes on")
@@ -70,11 +73,6 @@ SCHEDULES: dict[str, tuple[Stage, ...]] = {
     # refilled by random actions.
     "near-first": (Stage(0, target_xy_range=2.0),
                    Stage(134_400, fresh_buffer=True, warmup=10_000)),
-    # Near targets with FastTD3's mixed noise first; then the task with half its targets
-    # behind an obstacle, from an empty buffer refilled by random actions.
-    "near-then-blocked": (Stage(0, target_xy_range=2.0, expl_noise_max=0.4),
-                          Stage(134_400, blocked_targets=0.5, fresh_buffer=True,
-                                warmup=10_000)),
 }
 
 
@@ -126,10 +124,9 @@ class TrainConfig:
 
     env: EnvConfig = _f(EnvConfig(), "the environment trained in")
     schedule: tuple[Stage, ...] = _f((), "a schedule of the training task: stages that "
-                                     "change the env's targets, the exploration and the "
-                                     "replay buffer from given transitions on (uavjax.agents."
-                                     "config.SCHEDULES); the evaluations fly the env as "
-                                     "given", names=SCHEDULES)
+                                     "change the env's targets and the replay buffer from "
+                                     "given transitions on (uavjax.agents.config.SCHEDULES); "
+                                     "the evaluations fly the env as given", names=SCHEDULES)
 
     # Sizes.
     seed: int = _f(0, "seed of everything (same seed, same numbers on one CPU)")
@@ -214,17 +211,16 @@ class TrainConfig:
         return started[-1] if started else None
 
     def stage_config(self, index: int | None) -> "TrainConfig":
-        """The config that the chunks of stage `index` train with: the stage's changes to
-        the env and the exploration, and learning from the end of its warm-up (the config
-        itself, without its schedule, for None)."""
+        """The config that the chunks of stage `index` train with: the stage's targets, and
+        learning from the end of its warm-up (the config itself, without its schedule, for
+        None)."""
         if index is None:
             return dataclasses.replace(self, schedule=())
         stage = self.schedule[index]
-        env = {name: getattr(stage, name) for name in ("target_xy_range", "blocked_targets")
-               if getattr(stage, name) is not None}
-        fields = {"env": dataclasses.replace(self.env, **env), "schedule": ()}
-        if stage.expl_noise_max is not None:
-            fields["expl_noise_max"] = stage.expl_noise_max
+        env = self.env
+        if stage.target_xy_range is not None:
+            env = dataclasses.replace(env, target_xy_range=stage.target_xy_range)
+        fields = {"env": env, "schedule": ()}
         if stage.warmup:
             fields["learning_starts"] = max(self.learning_starts, stage.start + stage.warmup)
         return dataclasses.replace(self, **fields)
@@ -297,11 +293,8 @@ class TrainConfig:
         if starts != sorted(set(starts)):
             raise UsageError(f"a schedule's stages must start at increasing steps, got "
                              f"{starts}")
-        for i in range(len(self.schedule)):  # each stage's env and noise valid
-            stage = self.stage_config(i)
-            if stage.expl_noise_max is not None and stage.expl_noise_max < stage.expl_noise:
-                raise UsageError(f"stage {i}: expl_noise_max ({stage.expl_noise_max}) must "
-                                 f"be at least expl_noise ({stage.expl_noise})")
+        for i in range(len(self.schedule)):  # each stage's env valid
+            self.stage_config(i)
 
     def to_json(self) -> dict:
         return to_dict(self)
@@ -317,16 +310,29 @@ class TrainConfig:
                 if name in data:
                     env[name] = data.pop(name)
             data["env"] = env
-        for name, neutral in REMOVED_FIELDS.items():
-            if name in data:
-                value = data.pop(name)
-                if neutral is not None and value != neutral:
-                    raise UsageError(f"the run was trained with {name}={value!r}, an option "
-                                     "this uavjax no longer has")
+        _drop_removed(data, REMOVED_FIELDS)
+        if isinstance(data.get("env"), dict):
+            data["env"] = _drop_removed(dict(data["env"]), REMOVED_ENV_FIELDS)
+        if isinstance(data.get("schedule"), list):
+            data["schedule"] = [_drop_removed(dict(stage), REMOVED_STAGE_FIELDS)
+                                if isinstance(stage, dict) else stage
+                                for stage in data["schedule"]]
         for name in ("net", "seq_len", "burn_in", "tau", "critic_lr"):  # resolved since
             if data.get(name, 0) is None:
                 raise UsageError(f"config field {name} is null (an unresolved config)")
         return from_dict(TrainConfig, data)
+
+
+def _drop_removed(data: dict, removed: dict[str, Any]) -> dict:
+    """`data` without the `removed` fields (name -> the value at which dropping it changes
+    nothing, or ANY); a field at another value is a one-line UsageError."""
+    for name, neutral in removed.items():
+        if name in data:
+            value = data.pop(name)
+            if neutral is not ANY and value != neutral:
+                raise UsageError(f"the run was trained with {name}={value!r}, an option "
+                                 "this uavjax no longer has")
+    return data
 
 
 def preset(approach: str | None = None, algo: str | None = None, net: str | None = None,

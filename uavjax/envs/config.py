@@ -22,6 +22,17 @@ WAYPOINTS = {
 # Riser centres (scenario 2); target sampling avoids them in both scenarios (authors' code).
 RISER_CENTRES = ((2.0, 2.0), (-2.0, 2.0), (-2.0, -2.0), (2.0, -2.0))
 RISER_RADIUS = 0.6
+# Navigation targets are rejected within this per-axis x-y distance of a riser centre, and
+# within this 3-D distance of the start (m; the authors' code).
+RISER_CLEARANCE = 1.0
+START_CLEARANCE = 1.0
+# Random worlds: the free x-y distance between an obstacle's surface and the start or any
+# target (m).
+OBSTACLE_CLEARANCE = 0.8
+# Fields of earlier versions, and the value at which a run of theirs flew as this version
+# does (TrainConfig.from_json drops them there and refuses a run that used them otherwise).
+REMOVED_FIELDS = {"progress_reward": 0.0, "riser_clearance": RISER_CLEARANCE,
+                  "start_clearance": START_CLEARANCE, "obstacle_clearance": OBSTACLE_CLEARANCE}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,15 +68,17 @@ class EnvConfig:
     # Sensor faults (uavjax.envs.faults): the observation's, never the physics'.
     lidar_noise_std: float = option(0.0, "Gaussian noise on each observed lidar range, std "
                                     "in m (0: off)")
-    lidar_bias: float = option(0.0, "bias added to each observed lidar range in m (0: off)")
+    lidar_bias: float = option(0.0, "bias added to each observed lidar range in m (0: off)",
+                               train=False)
     beam_dropout: float = option(0.0, "probability that an observed beam drops out at a "
                                  "control step and reads --dropout-reads (0: off)")
     dropout_reads: str = option("max", "what a dropped beam reads: max (a miss) or zero",
-                                choices=("max", "zero"))
+                                choices=("max", "zero"), train=False)
     stuck_beam: int | None = option(None, "this observed beam keeps the range it read at the "
-                                    "episode's start (none: off)")
+                                    "episode's start (none: off)", train=False)
     target_noise_std: float = option(0.0, "Gaussian noise on the observed target position "
-                                     "relative to the vehicle, std per axis in m (0: off)")
+                                     "relative to the vehicle, std per axis in m (0: off)",
+                                     train=False)
     velocity_noise_std: float = option(0.0, "Gaussian noise on the velocity estimate that "
                                        "the flight controller feeds back, std per axis in "
                                        "m/s, drawn every physics step (0: off)")
@@ -104,9 +117,6 @@ class EnvConfig:
     max_altitude: float = option(4.8, "collision above this altitude (m)")
     arrival_reward: float = option(100.0, "reward at an arrival")
     collision_reward: float = option(-10.0, "reward at a collision")
-    progress_reward: float = option(0.0, "shaping: reward per metre that a control step "
-                                    "closes the 3-D distance to its target (negative when "
-                                    "it opens it); 0: the paper's sparse reward")
 
     # Start and targets.
     start: tuple[float, float, float] = option((0.0, 0.0, 2.5), "start position (m)")
@@ -120,15 +130,11 @@ class EnvConfig:
                                     "[-range, range] m")
     target_z_range: tuple[float, float] = option((0.5, 4.0), "navigation target altitude "
                                                  "range (m)")
-    riser_clearance: float = option(1.0, "targets within this per-axis x-y distance of a "
-                                    "riser centre are rejected (m)")
-    start_clearance: float = option(1.0, "targets within this 3-D distance of the start are "
-                                    "rejected (m)")
     blocked_targets: float = option(0.0, "nav: the fraction of targets drawn blocked, i.e. "
                                     "with an obstacle in the way: the straight x-y line "
                                     "from the start passes within collision_range of an "
                                     "obstacle (scenario 2 or random; paper: 0, uniform "
-                                    "targets; the trainer's evaluation flies 0)")
+                                    "targets)", train=False)
 
     # Random worlds (scenario "random"; mjcf/scenario_random.xml has the slots).
     num_pillars: tuple[int, int] = option((0, 8), "random worlds: pillars per layout, uniform "
@@ -139,8 +145,6 @@ class EnvConfig:
                                         "uniform in [lo, hi] (at most 4)")
     box_half_size: tuple[float, float] = option((0.3, 0.6), "random worlds: box half-width "
                                                 "range (m)")
-    obstacle_clearance: float = option(0.8, "random worlds: free x-y distance between an "
-                                       "obstacle's surface and the start or any target (m)")
     held_out_worlds: bool = option(False, "random worlds: draw layouts from the held-out id "
                                    "range, which training never draws (eval.py sets it)",
                                    cli=False)
@@ -254,8 +258,6 @@ class EnvConfig:
                      f"{getattr(self, name)!r}")
         if self.com_offset > 0.1:
             fail(f"com_offset must be at most 0.1 m, got {self.com_offset!r}")
-        if not 0 <= self.obstacle_clearance <= 3.0:
-            fail(f"obstacle_clearance must be in [0, 3] m, got {self.obstacle_clearance!r}")
 
     @property
     def substeps(self) -> int:

@@ -19,7 +19,14 @@ from flax import struct
 from mujoco import mjx
 
 from uavjax.envs import controller, dynamics, faults, lidar, observation, scene, wind, worlds
-from uavjax.envs.config import RISER_CENTRES, WAYPOINTS, EnvConfig
+from uavjax.envs.config import (
+    OBSTACLE_CLEARANCE,
+    RISER_CENTRES,
+    RISER_CLEARANCE,
+    START_CLEARANCE,
+    WAYPOINTS,
+    EnvConfig,
+)
 
 # Candidates drawn per rejection-sampled target; P(all rejected) < 1e-17.
 _CANDIDATES = 32
@@ -183,7 +190,7 @@ class UAVNavEnv(brax_base.Env):
             world = world + (worlds.HELD_OUT if cfg.held_out_worlds else 0)
             fixed = None if cfg.random_start else jnp.asarray(cfg.start[:2], jnp.float32)
             layout = worlds.sample(world, cfg.num_pillars, cfg.pillar_radius, cfg.num_boxes,
-                                   cfg.box_half_size, fixed, cfg.obstacle_clearance)
+                                   cfg.box_half_size, fixed, OBSTACLE_CLEARANCE)
             if cfg.riser_worlds > 0 and not cfg.held_out_worlds:
                 rng, k_mix = jax.random.split(rng)
                 risers = jax.random.uniform(k_mix) < cfg.riser_worlds
@@ -224,9 +231,6 @@ class UAVNavEnv(brax_base.Env):
         }
         info.update(target=target, waypoint=jnp.zeros((), jnp.int32), wind=w,
                     prev_action=prev_action, rng=rng)
-        if cfg.progress_reward:
-            info["target_distance"] = jnp.linalg.norm(target - start)
-            metrics["reward/progress"] = zero
         return State(data, obs, zero, zero, metrics, info)
 
     def _sample_start(self, rng: jax.Array, layout=None) -> tuple[jnp.ndarray, jnp.ndarray]:
@@ -251,23 +255,22 @@ class UAVNavEnv(brax_base.Env):
     def _rejection_sample(self, rng, xy_range, z_range, start, layout=None,
                           blocked=None) -> jnp.ndarray:
         """A uniform point off the risers' squares (in a random world: at least
-        obstacle_clearance from every obstacle) and at least start_clearance from start;
+        OBSTACLE_CLEARANCE from every obstacle) and at least START_CLEARANCE from start;
         where `blocked` (a traced bool) is true, one of those whose straight x-y line from
         start is blocked (`is_blocked`) if any of the candidates is."""
-        cfg = self.config
         k_xy, k_z = jax.random.split(rng)
         xy = jax.random.uniform(k_xy, (_CANDIDATES, 2), minval=-xy_range, maxval=xy_range)
         z = jax.random.uniform(k_z, (_CANDIDATES, 1), minval=z_range[0], maxval=z_range[1])
         points = jnp.concatenate([xy, z], axis=1)
         if layout is None:
             centres = jnp.asarray(RISER_CENTRES, jnp.float32)
-            near = jnp.all(jnp.abs(xy[:, None, :] - centres[None]) < cfg.riser_clearance,
+            near = jnp.all(jnp.abs(xy[:, None, :] - centres[None]) < RISER_CLEARANCE,
                            axis=-1)
             ok = ~jnp.any(near, axis=1)
         else:
-            ok = worlds.clearance(layout, xy) > cfg.obstacle_clearance
+            ok = worlds.clearance(layout, xy) > OBSTACLE_CLEARANCE
         if start is not None:
-            ok &= jnp.linalg.norm(points - start, axis=1) >= cfg.start_clearance
+            ok &= jnp.linalg.norm(points - start, axis=1) >= START_CLEARANCE
         if blocked is not None:
             hard = ok & self.is_blocked(start, points, layout)
             ok = jnp.where(blocked & jnp.any(hard), hard, ok)
@@ -394,11 +397,6 @@ class UAVNavEnv(brax_base.Env):
         f32 = lambda x: jnp.asarray(x).astype(jnp.float32)  # noqa: E731
         r_arrival = f32(jnp.where(arrived, cfg.arrival_reward, 0.0))
         r_collision = f32(jnp.where(collided, cfg.collision_reward, 0.0))
-        shaping = {}
-        if cfg.progress_reward:  # the distance to the step's target it closed
-            r_progress = f32(cfg.progress_reward * (info["target_distance"] - dist))
-            shaping = {"reward/progress": r_progress}
-            info = {**info, "target_distance": jnp.linalg.norm(target - pos)}
         if faults.active(cfg):
             k_fault = faults.key(info["rng"])
             obs = self._observe(data, ranges, target, cmd, k_fault, info["stuck_range"])
@@ -409,13 +407,13 @@ class UAVNavEnv(brax_base.Env):
         done = collided | completed | nonfinite
         metrics = {
             **state.metrics,  # wrappers may keep entries of their own here
-            "reward/arrival": r_arrival, "reward/collision": r_collision, **shaping,
+            "reward/arrival": r_arrival, "reward/collision": r_collision,
             "success": f32(completed), "collision": f32(collided), "arrivals": f32(arrived),
             "distance": dist, "nonfinite": f32(nonfinite),
         }
         info = {**info, "target": target, "waypoint": waypoint, "wind": air,
                 "prev_action": cmd, "rng": rng}
-        reward = r_arrival + r_collision + sum(shaping.values())
+        reward = r_arrival + r_collision
         return state.replace(pipeline_state=data, obs=obs, reward=reward,
                              done=f32(done), metrics=metrics, info=info)
 
