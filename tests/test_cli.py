@@ -150,6 +150,7 @@ def test_time_to_success_reads_the_first_crossing(tmp_path, capsys):
         time_to_success.main, ["--brax", "--seeds", "0,1"], capsys)
 
 
+@pytest.mark.slow
 def test_bench_compare_reads_train_options_and_alternates_two_trainers():
     """`bench compare`'s options are train.py's (learning from the first step), and the two
     chunks are timed in turn: one median per config, B / A their ratio."""

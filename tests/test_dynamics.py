@@ -58,6 +58,7 @@ def test_rotor_lag_is_first_order():
     np.testing.assert_array_equal(dynamics.lag(jnp.zeros(4), jnp.ones(4), 0.0, dt), 1.0)
 
 
+@pytest.mark.slow
 def test_latency_delays_the_set_point_by_exactly_k_physics_steps(calm1):
     """Latency 3: the period flies the previous set-point (hover) for 3 physics steps, then
     the new one with its yaw ramp from then on, as a hand-built sequence of controller +

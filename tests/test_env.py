@@ -145,6 +145,7 @@ def test_blocked_targets_weight_the_target_distribution():
                                   zero._sample_target(keys[0], start))
 
 
+@pytest.mark.slow
 def test_blocked_targets_in_random_worlds():
     """Blocked by each env's own layout: 17 % of uniform targets, 78 % at p = 1 (a layout
     whose 32 candidates hold no blocked one keeps a uniform target)."""

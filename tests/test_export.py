@@ -37,8 +37,8 @@ def recorded_observations(windy2, policy):
     return np.stack(obs), np.stack(starts)
 
 
-@pytest.mark.parametrize("algo,net", [  # the lstm's carry in the full suite only
-    pytest.param("td3", "lstm", marks=pytest.mark.slow), ("sac", "mlp")])
+@pytest.mark.slow
+@pytest.mark.parametrize("algo,net", [("td3", "lstm"), ("sac", "mlp")])
 def test_onnx_policy_matches_load_policy(tmp_path, windy2, algo, net):
     run = fake_run(tmp_path / "run", algo=algo, net=net, env={"scenario": 2})
     assert export.main([str(run), "--out", str(tmp_path / "p.onnx")]) == 0

@@ -229,6 +229,7 @@ def test_the_stop_rule_ends_a_seed_while_the_group_goes_on(tmp_path, capsys):
     assert final[SEEDS.index(first)]["stopped"].startswith("success held")
 
 
+@pytest.mark.slow
 def test_a_group_refuses_repeated_seeds_and_a_taken_directory(tmp_path):
     with pytest.raises(ValueError, match="distinct"):
         group(TINY, tmp_path, seeds=(1, 1))
@@ -251,6 +252,7 @@ def _conds(jaxpr) -> int:
     return count
 
 
+@pytest.mark.slow
 def test_the_seed_axis_keeps_every_branch_a_branch():
     """Under vmap a lax.cond on a batched predicate becomes a select that runs both sides.
     The learning-start switch, TD3's policy delay and the auto-reset stay `cond`s with 3
@@ -262,6 +264,7 @@ def test_the_seed_axis_keeps_every_branch_a_branch():
     assert counts[0] == counts[1] >= 3, counts
 
 
+@pytest.mark.slow
 def test_the_policy_delay_updates_as_a_reference_loop_does():
     """TD3 (delay 2): `_learn`'s updates of two seeds, one `cond` per update, against a
     reference loop that runs the actor and target step after even critic updates; 3 per env

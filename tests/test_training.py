@@ -112,6 +112,7 @@ def test_every_algorithm_and_net_trains_without_nan(algo, net, dtype):
     jax.tree.map(lambda x: np.testing.assert_array_equal(np.isfinite(x), True), ts.params)
 
 
+@pytest.mark.slow
 def test_same_seed_same_run_other_seed_other_run(tmp_path):
     cfg = dataclasses.replace(TINY, total_steps=2 * 16 * 8)
     for name, seed in (("a", 0), ("b", 0), ("c", 1)):

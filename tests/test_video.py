@@ -56,6 +56,7 @@ def no_carry(shape):
     return jnp.zeros(shape)
 
 
+@pytest.mark.slow
 def test_mp4_and_the_scene_drawn(tmp_path):
     import uavjax.envs as envs
     from uavjax import protocol
@@ -96,6 +97,7 @@ def test_video_bad_inputs(argv, match, capsys):
     assert e.value.code == 2 and match in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_random_worlds_obstacles_are_drawn_per_trial():
     import uavjax.envs as envs
 

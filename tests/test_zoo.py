@@ -50,6 +50,7 @@ def ship_tiny(tmp_path, name="tiny-s1"):
     return run, spec
 
 
+@pytest.mark.slow
 def test_a_shipped_run_is_read_by_name_everywhere_a_run_is(tmp_path, zoo_dir):
     run, spec = ship_tiny(tmp_path)
     assert zoo.names() == ["tiny-s1"] and spec["transitions"] == TINY.total_steps
