@@ -197,7 +197,16 @@ def _shipped(prog: str, names: list[str], paper: bool) -> list[Path]:
     for name in names:
         if name not in known:
             cli.fail(prog, f"unknown policy {name!r}: the shipped are {', '.join(known)}")
-    return [zoo.ROOT / name for name in dict.fromkeys(names)]
+    return [_relative(zoo.ROOT / name) for name in dict.fromkeys(names)]
+
+
+def _relative(path: Path) -> Path:
+    """`path` from the working folder where it lies inside it (as results name the runs:
+    policies/3DDC-D-s2 from the repository, not the checkout's absolute path), else as is."""
+    try:
+        return path.resolve().relative_to(Path.cwd().resolve())
+    except ValueError:
+        return path
 
 
 def _check(prog: str, args, env: dict) -> str:

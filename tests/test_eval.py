@@ -8,6 +8,7 @@ import dataclasses
 import json
 import re
 import threading
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -610,3 +611,12 @@ def test_held_out_takes_a_groups_seeds_and_keeps_two_runs_of_one_seed_apart(tmp_
         "3DBUG2.csv", "3DDC-D-seed0-other.csv", "3DDC-D-seed0.csv", "3DDC-D-seed1.csv"]
     assert ("3DDC-D over training seeds 0, 1 (checkpoints 100, 200): success"
             in (out / "held-out.md").read_text())
+
+
+def test_results_name_a_shipped_agent_from_the_working_folder(tmp_path, monkeypatch):
+    """--policy NAME's run folder, as results.json records it: from the working folder
+    where it lies inside it (policies/NAME in a checkout), else absolute."""
+    (tmp_path / "policies" / "x").mkdir(parents=True)
+    monkeypatch.chdir(tmp_path)
+    assert eval_py._relative(tmp_path / "policies" / "x") == Path("policies") / "x"
+    assert eval_py._relative(Path("/elsewhere/y")) == Path("/elsewhere/y")
