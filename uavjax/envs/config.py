@@ -71,7 +71,8 @@ class EnvConfig:
     lidar_bias: float = option(0.0, "bias added to each observed lidar range in m (0: off)",
                                train=False)
     beam_dropout: float = option(0.0, "probability that an observed beam drops out at a "
-                                 "control step and reads --dropout-reads (0: off)")
+                                 "control step and reads as a miss (max_range; eval.py's "
+                                 "--dropout-reads zero: 0) (0: off)")
     dropout_reads: str = option("max", "what a dropped beam reads: max (a miss) or zero",
                                 choices=("max", "zero"), train=False)
     stuck_beam: int | None = option(None, "this observed beam keeps the range it read at the "
