@@ -94,7 +94,7 @@ def test_bad_fault_settings_are_one_line(fields, message):
         envs.EnvConfig(**fields)
 
 
-def test_bad_fault_options_exit_2_and_the_evaluation_faults_are_eval_s(tmp_path, capsys):
+def test_bad_fault_options_exit_2_and_four_faults_are_eval_only(tmp_path, capsys):
     """train.py offers the faults a run trains with (--preset randomised's); the others
     (a bias, a stuck beam, what a dropped beam reads, target noise) are eval.py's."""
     import eval as eval_cli
