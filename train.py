@@ -3,7 +3,9 @@
 Approaches (presets of the config tree, uavjax.agents.config.APPROACHES): --algo td3
 (3DDC-D, LSTM actor), --algo sac (3DDC-S, LSTM actor), --algo ddpg (3DNDRL-D, MLP), --algo
 sac --net mlp (3DNDRL-S); or --approach with the paper's name. Every field of the config
-tree is an option below; a preset's own values are listed beside the default. Writes
+tree is an option below but the settings of an evaluation (eval.py's: a lidar bias, a stuck
+beam, target noise, blocked targets); a preset's own values are listed beside the default.
+Writes
 RUN_DIR/{config.json, progress.csv, episodes.csv, tb/, checkpoints/}; --resume RUN_DIR
 continues a run from its last checkpoint; Ctrl-C or SIGTERM ends a run with the command
 that continues it.

@@ -1,7 +1,8 @@
 """Every hyper-parameter of training in one validated, JSON-serialisable config tree.
 
 `TrainConfig` holds the run's `EnvConfig` in `env`; `train.py` exposes every field of both
-as `--field-name` (uavjax.cli), with the help text declared here. The paper's approaches
+as `--field-name` (uavjax.cli), with the help text declared here, but the settings of an
+evaluation (`option(train=False)`), which eval.py offers. The paper's approaches
 are named presets of this tree (`APPROACHES`, `approach_config`). Counts of steps are
 transitions (env steps summed over the parallel envs), as in brax.
 """
