@@ -93,9 +93,9 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type,
     hints = field_types(cls)
     added = []
     for f in dataclasses.fields(cls):
-        if not f.metadata.get("cli", True) or (
-                f.name not in only if only is not None else not f.metadata.get("train", True)):
-            continue  # a field named in `only`; without it, every field train.py offers
+        offered = f.name in only if only is not None else f.metadata.get("train", True)
+        if not (offered and f.metadata.get("cli", True)):
+            continue
         hint, optional = base_type(hints[f.name])
         if dataclasses.is_dataclass(hint):
             nested = add_config_arguments(parser, hint, title=f"{hint.__name__} options "
