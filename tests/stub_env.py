@@ -53,6 +53,9 @@ class StubEnv(Env):
     episode_length = property(lambda self: self.config.time_limit)
     num_targets = property(lambda self: 1)
 
+    def varied(self, values: dict) -> StubEnv:
+        return self  # (no sensor faults or vehicle ranges: UAVNavEnv.varied)
+
     def position(self, pipeline_state: jnp.ndarray) -> jnp.ndarray:
         return pipeline_state
 

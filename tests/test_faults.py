@@ -11,7 +11,7 @@ from conftest import jitted
 from test_cli import one_line_exit_2
 
 import uavjax.envs as envs
-from uavjax.envs import faults
+from uavjax.envs import dynamics, faults, variation
 from uavjax.errors import UsageError
 
 NOMINAL = envs.EnvConfig()
@@ -53,6 +53,54 @@ def test_stuck_beam_and_target_noise():
     assert abs(out[:, 4].std() - 0.01) < 0.001
     assert np.all(np.abs(target.mean(axis=0) - [3.0, 0.0, 0.0]) < 0.02)
     np.testing.assert_allclose(target.std(axis=0), 0.2, atol=0.01)
+
+
+def test_what_fixes_a_program_is_which_faults_and_ranges_are_on_not_their_values():
+    """variation.structure: two envs that set the same faults and ranges on, at other values,
+    share their compiled programs; one more on, or another dropout reading, does not; the
+    values come as arrays of fixed shapes, and `replace` puts them back in a config."""
+    a = envs.make_config(beam_dropout=0.3, mass_scale=(1.2, 1.2), latency=(0, 4))
+    b = envs.make_config(beam_dropout=0.1, mass_scale=(0.8, 1.3), latency=(2, 2))
+    assert variation.on(a) == {"beam_dropout", "mass_scale", "latency"}
+    assert variation.structure(a) == variation.structure(b)
+    for other in (dataclasses.replace(b, lidar_bias=0.1), dataclasses.replace(b, dropout_reads=
+                  "zero"), dataclasses.replace(b, mass_scale=(1.0, 1.0)), NOMINAL):
+        assert variation.structure(other) != variation.structure(a)
+    assert variation.on(NOMINAL) == set() and not dynamics.active(NOMINAL)
+    va, vb = variation.values(a), variation.values(b)
+    assert [(va[k].shape, va[k].dtype) for k in va] == [(vb[k].shape, vb[k].dtype) for k in vb]
+    assert vb["latency"].dtype == np.int32
+    np.testing.assert_array_equal(vb["mass_scale"], np.float32([0.8, 1.3]))
+    back = variation.replace(a, vb)
+    assert back.beam_dropout == vb["beam_dropout"] and a.beam_dropout == 0.3  # a copy
+
+
+@pytest.mark.slow  # compiles a flight and an env of their own
+def test_one_flight_flies_every_value_of_its_faults_and_ranges():
+    """A flight compiled for one env flies another of its structure (variation.values)
+    as that env's own reset and step do, and not as the env it was compiled for."""
+    from uavjax import evaluation
+
+    a = envs.make(scenario=1, task="nav", wind=False, beam_dropout=0.3, mass_scale=(1.2, 1.2))
+    b = envs.make(scenario=1, task="nav", wind=False, beam_dropout=0.1, mass_scale=(0.8, 1.3))
+    w = jax.random.normal(jax.random.key(1), (a.observation_size, 3)) * 0.3
+    act = jax.jit(lambda params, state, carry: (jnp.tanh(state.obs @ w), carry))
+    init = lambda shape: jnp.zeros(shape)  # noqa: E731
+    n, steps, key = 4, 12, jax.random.key(2)
+    flight = evaluation.Flight(a, n, max_steps=steps, record=True)
+    got = flight.fly(act, init, None, key, variation.values(b.config)).path
+    own = flight.fly(act, init, None, key).path
+    reset, step = jax.jit(jax.vmap(b.reset)), jax.jit(jax.vmap(b.step))
+    position = jax.vmap(b.position)
+    state = reset(jax.random.split(key, n))
+    want = [position(state.pipeline_state)]
+    for _ in range(steps):
+        state = step(state, act(None, state, None)[0])
+        want.append(position(state.pipeline_state))
+    live = ~np.isnan(np.asarray(got[:, :, 0]))
+    np.testing.assert_allclose(np.asarray(got)[live], np.asarray(jnp.stack(want))[live],
+                               atol=1e-5)
+    assert live[-1].any() and np.abs(np.asarray(own - got))[live].max() > 1e-3
 
 
 @pytest.mark.slow  # compiles an env of its own
@@ -135,26 +183,30 @@ def test_eval_offers_every_fault_and_names_its_files(capsys):
 
 @pytest.mark.slow  # compiles BUG2 and an actor, each with and without a fault
 def test_robustness_sweeps_a_fault_beside_bug2(tmp_path):
-    """eval_modes.robustness: every run and BUG2 at each grid point on the same trials; its
-    nominal point is the plain evaluation's figures; a dropout of every beam reading zero
-    (an obstacle on every side) makes BUG2 fly otherwise; the files are written."""
+    """eval_modes.robustness: every run and BUG2 at each grid point on the same trials, the
+    points of a factor on one compiled flight; its nominal point is the plain evaluation's
+    figures; a dropout of every beam reading zero (an obstacle on every side) makes BUG2
+    fly otherwise; the files are written."""
     from test_eval import fake_run
 
     from uavjax import eval_modes, protocol
 
     run = fake_run(tmp_path / "run", env={"scenario": 2})
     opts = eval_modes.Options(trials=4, out=tmp_path / "rob")
-    grid = {"beam_dropout": (0.0, 1.0)}
+    grid = {"beam_dropout": (0.0, 0.5, 1.0)}
     rows = eval_modes.robustness([run], {"dropout_reads": "zero"}, opts, grid=grid)
     assert [(r["value"], r["approach"]) for r in rows] == [
-        (0.0, "3DBUG2"), (0.0, "3DDC-D"), (1.0, "3DBUG2"), (1.0, "3DDC-D")]
+        (v, a) for v in grid["beam_dropout"] for a in ("3DBUG2", "3DDC-D")]
     env = eval_modes.make_env({"scenario": 2, "dropout_reads": "zero"})
+    flights = {protocol._flight_key(eval_modes.make_env(
+        {"scenario": 2, "dropout_reads": "zero", "beam_dropout": v}), 4) for v in (0.5, 1.0)}
+    assert len(flights) == 1 and flights <= protocol._ROLLOUTS.keys()  # one program for both
     plain = protocol.evaluate_all(env, 4, 0, [(None, None), (eval_modes.load(run), run)])
     for row, r in zip(rows[:2], plain):
         assert (row["success"], row["time_all"]) == (r.metrics["success"],
                                                      r.metrics["time_all"])
-    assert (rows[0]["success"], rows[0]["time_all"]) != (rows[2]["success"],
-                                                         rows[2]["time_all"])
+    assert (rows[0]["success"], rows[0]["time_all"]) != (rows[4]["success"],
+                                                         rows[4]["time_all"])
     assert all(0 <= r["success_low"] <= r["success"] <= r["success_high"] <= 1 for r in rows)
     for name in ("robustness.md", "results.json", "robustness.png"):
         assert (tmp_path / "rob" / name).stat().st_size > 0

@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from uavjax.envs import variation
 from uavjax.envs.navigation import UAVNavEnv
 
 # rollout_policy(params, state (batched env State), carry) -> (action (n, 3), carry);
@@ -152,38 +153,52 @@ def make_rollout(env: UAVNavEnv, policy: RolloutPolicy,
 
 class Flight:
     """`make_rollout`'s episodes stepped from Python: the env's programs (the reset and a
-    control step with the episodes' bookkeeping) compiled once for an env and an episode
-    count, the policy's apart, so that every policy flown in one env shares the env's
-    compiled code (the env is nearly all of a rollout's compile time). `fly(policy,
-    init_carry, params, key)` flies the episodes of `make_rollout`'s program, with its
-    bookkeeping, and stops stepping once every episode has ended; its numbers are that
-    program's but for the last bits that XLA rounds otherwise where it fuses the policy with
-    the env's step."""
+    control step with the episodes' bookkeeping) compiled once for an env's structure
+    (uavjax.envs.variation: its sensor faults' and dynamics ranges' values are inputs) and
+    an episode count, the policy's apart, so that every policy flown in one env, and in
+    every env of that structure, shares the env's compiled code (the env is nearly all of
+    a rollout's compile time). `fly(policy, init_carry, params, key, values)` flies the
+    episodes of `make_rollout`'s program, with its bookkeeping, in the env of `values`
+    (default the env's own), and stops stepping once every episode has ended; its numbers
+    are that program's but for the last bits that XLA rounds otherwise where it fuses the
+    policy with the env's step."""
 
     def __init__(self, env: UAVNavEnv, num_episodes: int, max_steps: int | None = None,
                  record: bool = False, constrain: Callable[[Any], Any] | None = None):
         self.num_episodes = num_episodes
         self.limit = env.episode_length if max_steps is None else max_steps
-        begin, advance = _programs(env, num_episodes, self.limit, record, constrain)
-        self.begin, self.advance = jax.jit(begin), jax.jit(advance, donate_argnums=4)
+        self.values = variation.values(env.config)
+
+        def programs(values):
+            return _programs(env.varied(values), num_episodes, self.limit, record, constrain)
+
+        def begin(values, key):
+            return programs(values)[0](key)
+
+        def advance(values, t, state, action, done, stats):
+            return programs(values)[1](t, state, action, done, stats)
+
+        self.begin, self.advance = jax.jit(begin), jax.jit(advance, donate_argnums=5)
 
     def warm(self, key: jax.Array):
         """Compile both programs (one reset and one step with zero actions); returns the
         reset's state (to compile a policy on)."""
-        state, done, stats = self.begin(key)
-        jax.block_until_ready(self.advance(jnp.int32(0), state,
+        state, done, stats = self.begin(self.values, key)
+        jax.block_until_ready(self.advance(self.values, jnp.int32(0), state,
                                            jnp.zeros((self.num_episodes, 3)), done, stats))
         return state
 
     def fly(self, policy: RolloutPolicy, init_carry: Callable[[tuple[int, ...]], Any],
-            params, key: jax.Array) -> EpisodeStats:
-        """`policy` jitted (it runs once per control step)."""
-        state, done, stats = self.begin(key)
+            params, key: jax.Array, values: dict | None = None) -> EpisodeStats:
+        """`policy` jitted (it runs once per control step); `values`: those of an env of
+        this flight's structure (uavjax.envs.variation.values)."""
+        values = jax.device_put(self.values if values is None else values)
+        state, done, stats = self.begin(values, key)
         carry = init_carry((self.num_episodes,))
         for t in range(self.limit):
             action, carry = policy(params, state, carry)
-            state, done, stats, all_done = self.advance(jnp.int32(t), state, action, done,
-                                                         stats)
+            state, done, stats, all_done = self.advance(values, jnp.int32(t), state, action,
+                                                         done, stats)
             if all_done:
                 break
         return _finish(done, stats)

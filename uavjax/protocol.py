@@ -3,7 +3,8 @@ run discovery and the result files (the tables they make: uavjax.report).
 
 Every approach of a setting flies the same trials: one key (from the seed) gives the same
 targets and wind to all of them. The 100 trials fly side by side, batched: on a CPU stepped
-from Python with the env's compiled programs shared by every policy of the setting
+from Python with the env's compiled programs shared by every policy of the setting, and by
+every setting that differs only in the values of its sensor faults and vehicle ranges
 (`uavjax.evaluation.Flight`), several policies at once in threads, on an accelerator the
 seeds of an approach stacked in one jitted rollout (`uavjax.evaluation.make_rollout`).
 `eval.py` (uavjax.eval_modes) is the command line over this module.
@@ -30,7 +31,7 @@ import uavjax.envs as envs
 from uavjax import checkpoint, evaluation, sharding
 from uavjax.agents.config import APPROACHES, approach_of
 from uavjax.baselines import bug2
-from uavjax.envs import worlds
+from uavjax.envs import variation, worlds
 from uavjax.policy import Policy
 
 BUG2 = "3DBUG2"
@@ -331,8 +332,9 @@ class Cell:
 
 # Compiled programs, kept by what fixes them: stacked rollouts by the setting, the trial
 # count, what the policy computes (Policy.signature) and how many fly at once; flights'
-# env programs by the setting and the trial count, their policies by the signature (BUG2's
-# by the setting): other seeds, checkpoints, runs and approaches share them. _AHEAD: those
+# env programs by the setting's structure (its faults' and vehicle ranges' values are
+# inputs: uavjax.envs.variation) and the trial count, their policies by the signature
+# (BUG2's by the setting): other seeds, checkpoints, runs and approaches share them. _AHEAD: those
 # being compiled in compile_ahead's thread.
 _ROLLOUTS: dict[tuple, Any] = {}
 _AHEAD: dict[tuple, concurrent.futures.Future] = {}
@@ -378,7 +380,8 @@ def _cached(key: tuple, make):
 
 
 def _flight_key(env, trials: int) -> tuple:
-    return ("flight", type(env).__name__, env.config, trials)
+    # an env's faults' and ranges' values are its flight's inputs (uavjax.envs.variation)
+    return ("flight", type(env).__name__, variation.structure(env.config), trials)
 
 
 def _actor_key(env, trials: int, policy: Policy | None) -> tuple:
@@ -406,7 +409,7 @@ def _stepped_rollout(env, trials: int, policy: Policy | None):
     (evaluation.Flight.fly), its programs compiled before, being compiled ahead, or made now."""
     flight = _cached(_flight_key(env, trials), lambda: _flight(env, trials))
     fn, init = _cached(_actor_key(env, trials, policy), lambda: _actor(env, trials, policy))
-    return functools.partial(flight.fly, fn, init)
+    return functools.partial(flight.fly, fn, init, values=variation.values(env.config))
 
 
 # Choosing a checkpoint on a validation set (eval.py --choose) -------------------------

@@ -18,7 +18,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from uavjax.envs import dynamics
+from uavjax.envs import dynamics, variation
 from uavjax.envs.config import EnvConfig
 
 FIELDS = ("lidar_noise_std", "lidar_bias", "beam_dropout", "dropout_reads", "stuck_beam",
@@ -58,24 +58,27 @@ def label(fields: dict) -> str:
 
 
 def sense(key: jax.Array, ranges: jnp.ndarray, rel_target: jnp.ndarray, stuck: jnp.ndarray,
-          config: EnvConfig, stuck_index: int | None = None) -> tuple[jnp.ndarray, jnp.ndarray]:
+          config: EnvConfig, stuck_index: int | None = None,
+          on: frozenset[str] | None = None) -> tuple[jnp.ndarray, jnp.ndarray]:
     """(the ranges, the relative target position) as the faulty sensors report them;
     `stuck` is the stuck beam's frozen reading (ignored without a stuck beam), at
     `stuck_index` of `ranges` (default the observation's `stuck_beam`; BUG2's 1080-beam
-    scan passes the same direction's index)."""
+    scan passes the same direction's index). `on`: the faults that are on (default
+    `variation.on(config)`; given where `config`'s values are traced)."""
+    on = variation.on(config) if on is None else on
     k_noise, k_drop, k_target = jax.random.split(key, 3)
     out = ranges
-    if config.lidar_bias or config.lidar_noise_std:
+    if "lidar_bias" in on or "lidar_noise_std" in on:
         out = out + config.lidar_bias
-        if config.lidar_noise_std:
+        if "lidar_noise_std" in on:
             out = out + config.lidar_noise_std * jax.random.normal(k_noise, out.shape)
         out = jnp.clip(out, 0.0, config.max_range)
-    if config.beam_dropout:
+    if "beam_dropout" in on:
         dropped = jax.random.uniform(k_drop, out.shape) < config.beam_dropout
         value = config.max_range if config.dropout_reads == "max" else 0.0
         out = jnp.where(dropped, value, out)
     if config.stuck_beam is not None:
         out = out.at[config.stuck_beam if stuck_index is None else stuck_index].set(stuck)
-    if config.target_noise_std:
+    if "target_noise_std" in on:
         rel_target = rel_target + config.target_noise_std * jax.random.normal(k_target, (3,))
     return out.astype(ranges.dtype), rel_target

@@ -11,6 +11,8 @@ vectorisation and auto-reset are wrappers (`uavjax.envs.wrappers`).
 
 from __future__ import annotations
 
+import copy
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -18,7 +20,17 @@ from brax.envs import base as brax_base
 from flax import struct
 from mujoco import mjx
 
-from uavjax.envs import controller, dynamics, faults, lidar, observation, scene, wind, worlds
+from uavjax.envs import (
+    controller,
+    dynamics,
+    faults,
+    lidar,
+    observation,
+    scene,
+    variation,
+    wind,
+    worlds,
+)
 from uavjax.envs.config import (
     OBSTACLE_CLEARANCE,
     RISER_CENTRES,
@@ -82,7 +94,11 @@ class UAVNavEnv(brax_base.Env):
         self._num_targets = (config.nav_targets if config.task == "nav"
                              else len(WAYPOINTS[config.scenario]))
         self._data0 = mjx.make_data(self._mjx_model)
+        # What the programs compute under the faults and ranges (their values may be
+        # traced: `varied`)
+        self._on = variation.on(config)
         self._randomised = dynamics.active(config)
+        self._faulty = faults.active(config)
 
     # brax Env interface -------------------------------------------------------------------
     @property
@@ -124,6 +140,14 @@ class UAVNavEnv(brax_base.Env):
     def num_targets(self) -> int:
         """Targets per episode: `nav_targets` (nav) or the scenario's waypoint count."""
         return self._num_targets
+
+    def varied(self, values: dict) -> UAVNavEnv:
+        """This env reading `values` (uavjax.envs.variation.values, or tracers of them in a
+        compiled program) for its sensor faults and dynamics ranges; what it computes is
+        this env's, so the values must set the same of them on (variation.structure)."""
+        out = copy.copy(self)
+        out.config = variation.replace(self.config, values)
+        return out
 
     def model(self, info: dict) -> mjx.Model:
         """The MJX model of one env: in a random world, with that env's obstacle layout
@@ -207,16 +231,16 @@ class UAVNavEnv(brax_base.Env):
         qpos = qpos.at[self._qadr + 3:self._qadr + 7].set(quat)
         model = self.model(info)
         data0 = self._data0.replace(qpos=qpos)
-        if cfg.rotor_tau[1] > 0:  # the rotors start at hover thrust
+        if "rotor_tau" in self._on:  # the rotors start at hover thrust
             data0 = data0.replace(ctrl=dynamics.hover_ctrl(self.controller(info)))
         data = mjx.kinematics(model, data0)
         w = (wind.initial(k_wind, cfg.wind_theta, self._wind_sigma(info), cfg.wind_max)
              if cfg.wind else jnp.zeros(3))
         prev_action = jnp.zeros(3)
-        if cfg.latency[1] > 0:  # the set-point flown before the first command: hover
+        if "latency" in self._on:  # the set-point flown before the first command: hover
             info["setpoint"] = jnp.concatenate([jnp.zeros(3), jnp.stack([yaw, 0.0])])
         ranges = self.scan(data, model=model)
-        if faults.active(cfg):
+        if self._faulty:
             k_fault = faults.key(rng)
             stuck = ranges[cfg.stuck_beam] if cfg.stuck_beam is not None else jnp.zeros(())
             info["stuck_range"] = stuck
@@ -330,10 +354,10 @@ class UAVNavEnv(brax_base.Env):
         drag_coeff = cfg.wind_drag * (1.0 if vehicle is None else vehicle["drag_scale"])
         steps = jnp.arange(1, cfg.substeps + 1, dtype=jnp.int32)
         times = cfg.physics_dt * steps.astype(jnp.float32)
-        noise = cfg.velocity_noise_std
+        noise, noisy = cfg.velocity_noise_std, "velocity_noise_std" in self._on
         keys = (jax.random.split(jax.random.fold_in(faults.key(info["rng"]), 1), cfg.substeps)
-                if noise else steps)
-        delayed = cfg.latency[1] > 0
+                if noisy else steps)
+        delayed, lagged = "latency" in self._on, "rotor_tau" in self._on
 
         def substep(d: mjx.Data, xs) -> tuple[mjx.Data, None]:
             step, t, key = xs
@@ -345,10 +369,10 @@ class UAVNavEnv(brax_base.Env):
                     cfg.physics_dt)
             else:
                 v_sp, y_sp, y_rate = vel_sp, yaw_sp + yaw_rate * t, yaw_rate
-            sensed = vel + noise * jax.random.normal(key, (3,)) if noise else vel
+            sensed = vel + noise * jax.random.normal(key, (3,)) if noisy else vel
             ctrl = controller.rotor_thrusts(p, self.quaternion(d), sensed, ang_vel, v_sp,
                                             y_sp, y_rate)
-            if cfg.rotor_tau[1] > 0:
+            if lagged:
                 ctrl = dynamics.lag(d.ctrl, ctrl, vehicle["rotor_tau"], cfg.physics_dt)
             drag = wind.drag_force(air, vel, drag_coeff)
             xfrc = d.xfrc_applied.at[body, :3].set(drag)
@@ -364,7 +388,7 @@ class UAVNavEnv(brax_base.Env):
         model = self.model(info)
         setpoint = self.setpoint(data, cmd)
         data = self.physics(data, *setpoint, info["wind"], model, info)
-        if cfg.latency[1] > 0:
+        if "latency" in self._on:
             info = {**info, "setpoint": dynamics.carried(
                 setpoint, info["vehicle"]["latency"], cfg.ctrl_dt, cfg.physics_dt)}
 
@@ -397,7 +421,7 @@ class UAVNavEnv(brax_base.Env):
         f32 = lambda x: jnp.asarray(x).astype(jnp.float32)  # noqa: E731
         r_arrival = f32(jnp.where(arrived, cfg.arrival_reward, 0.0))
         r_collision = f32(jnp.where(collided, cfg.collision_reward, 0.0))
-        if faults.active(cfg):
+        if self._faulty:
             k_fault = faults.key(info["rng"])
             obs = self._observe(data, ranges, target, cmd, k_fault, info["stuck_range"])
         else:
@@ -425,7 +449,8 @@ class UAVNavEnv(brax_base.Env):
         pose = self.pose(data)
         rel = target - pose[:3]
         if fault_key is not None:
-            ranges, rel = faults.sense(fault_key, ranges, rel, stuck, self.config)
+            ranges, rel = faults.sense(fault_key, ranges, rel, stuck, self.config,
+                                       on=self._on)
         return jnp.concatenate([ranges, prev_action, target_features(rel, pose[3])])
 
 
