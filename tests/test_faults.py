@@ -73,29 +73,35 @@ def test_what_fixes_a_program_is_which_faults_and_ranges_are_on_not_their_values
     np.testing.assert_array_equal(vb["mass_scale"], np.float32([0.8, 1.3]))
     back = variation.replace(a, vb)
     assert back.beam_dropout == vb["beam_dropout"] and a.beam_dropout == 0.3  # a copy
+    drawn = [dynamics.draw(jax.random.key(k), back) for k in range(20)]  # b's ranges
+    mass, late = (np.array([d[n] for d in drawn]) for n in ("mass_scale", "latency"))
+    assert 0.8 <= mass.min() < mass.max() <= 1.3 and set(late.tolist()) == {2}
 
 
-@pytest.mark.slow  # compiles a flight and an env of their own
-def test_one_flight_flies_every_value_of_its_faults_and_ranges():
+FAULTY = dict(lidar_noise_std=0.05, beam_dropout=0.1, stuck_beam=0, target_noise_std=0.1)
+
+
+@pytest.mark.slow  # compiles a flight; the reference is the next test's jitted env
+def test_one_flight_flies_every_value_of_its_faults():
     """A flight compiled for one env flies another of its structure (variation.values)
     as that env's own reset and step do, and not as the env it was compiled for."""
     from uavjax import evaluation
 
-    a = envs.make(scenario=1, task="nav", wind=False, beam_dropout=0.3, mass_scale=(1.2, 1.2))
-    b = envs.make(scenario=1, task="nav", wind=False, beam_dropout=0.1, mass_scale=(0.8, 1.3))
+    a = envs.make(scenario=2, task="nav", wind=True, **FAULTY | dict(
+        lidar_noise_std=0.3, beam_dropout=0.4, target_noise_std=0.5))
+    b = jitted(2, "nav", True, **FAULTY)
     w = jax.random.normal(jax.random.key(1), (a.observation_size, 3)) * 0.3
     act = jax.jit(lambda params, state, carry: (jnp.tanh(state.obs @ w), carry))
     init = lambda shape: jnp.zeros(shape)  # noqa: E731
-    n, steps, key = 4, 12, jax.random.key(2)
-    flight = evaluation.Flight(a, n, max_steps=steps, record=True)
-    got = flight.fly(act, init, None, key, variation.values(b.config)).path
+    steps, key = 12, jax.random.key(3)
+    flight = evaluation.Flight(a, 4, max_steps=steps, record=True)
+    got = flight.fly(act, init, None, key, variation.values(b.env.config)).path
     own = flight.fly(act, init, None, key).path
-    reset, step = jax.jit(jax.vmap(b.reset)), jax.jit(jax.vmap(b.step))
-    position = jax.vmap(b.position)
-    state = reset(jax.random.split(key, n))
+    position = jax.vmap(b.env.position)
+    state = jax.vmap(b.reset)(jax.random.split(key, 4))
     want = [position(state.pipeline_state)]
     for _ in range(steps):
-        state = step(state, act(None, state, None)[0])
+        state = jax.vmap(b.step)(state, act(None, state, None)[0])
         want.append(position(state.pipeline_state))
     live = ~np.isnan(np.asarray(got[:, :, 0]))
     np.testing.assert_allclose(np.asarray(got)[live], np.asarray(jnp.stack(want))[live],
@@ -107,8 +113,7 @@ def test_one_flight_flies_every_value_of_its_faults_and_ranges():
 def test_faults_change_the_observation_only(windy2):
     """Same actions, same seed: the faulty env's physics, wind, rewards and dones are the
     nominal's to the bit; its observations differ, per env and per reset, reproducibly."""
-    fields = dict(lidar_noise_std=0.05, beam_dropout=0.1, stuck_beam=0, target_noise_std=0.1)
-    nominal, faulty = windy2, jitted(2, "nav", True, **fields)
+    nominal, faulty = windy2, jitted(2, "nav", True, **FAULTY)
     keys = jax.random.split(jax.random.key(3), 4)
     a, b = jax.vmap(nominal.reset)(keys), jax.vmap(faulty.reset)(keys)
     again = jax.vmap(faulty.reset)(keys)
