@@ -107,6 +107,8 @@ def test_one_flight_flies_every_value_of_its_faults():
     np.testing.assert_allclose(np.asarray(got)[live], np.asarray(jnp.stack(want))[live],
                                atol=1e-5)
     assert live[-1].any() and np.abs(np.asarray(own - got))[live].max() > 1e-3
+    with pytest.raises(ValueError, match="cannot fly one with"):  # another structure
+        flight.fly(act, init, None, key, variation.values(NOMINAL))
 
 
 @pytest.mark.slow  # compiles an env of its own

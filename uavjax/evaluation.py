@@ -168,6 +168,7 @@ class Flight:
         self.num_episodes = num_episodes
         self.limit = env.episode_length if max_steps is None else max_steps
         self.values = variation.values(env.config)
+        self.on = variation.on(env.config)
 
         def programs(values):
             return _programs(env.varied(values), num_episodes, self.limit, record, constrain)
@@ -192,6 +193,9 @@ class Flight:
             params, key: jax.Array, values: dict | None = None) -> EpisodeStats:
         """`policy` jitted (it runs once per control step); `values`: those of an env of
         this flight's structure (uavjax.envs.variation.values)."""
+        if values is not None and variation.set_on(values) != self.on:
+            raise ValueError(f"a flight of an env with {sorted(self.on)} on cannot fly one "
+                             f"with {sorted(variation.set_on(values))} on")
         values = jax.device_put(self.values if values is None else values)
         state, done, stats = self.begin(values, key)
         carry = init_carry((self.num_episodes,))

@@ -29,13 +29,14 @@ def _off(name: str):
     return dynamics.RANGES.get(name, 0.0)
 
 
-def _plain(value):
-    return tuple(value) if isinstance(value, (tuple, list)) else value
-
-
 def on(config: EnvConfig) -> frozenset[str]:
     """The fields of FIELDS that `config` sets away from their off value."""
-    return frozenset(n for n in FIELDS if _plain(getattr(config, n)) != _plain(_off(n)))
+    return set_on(values(config))
+
+
+def set_on(values: dict) -> frozenset[str]:
+    """The fields that `values` (those of `values()`) set away from their off value."""
+    return frozenset(n for n, v in values.items() if not np.array_equal(v, _off(n)))
 
 
 def structure(config: EnvConfig) -> tuple:
