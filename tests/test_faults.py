@@ -63,8 +63,9 @@ def test_what_fixes_a_program_is_which_faults_and_ranges_are_on_not_their_values
     b = envs.make_config(beam_dropout=0.1, mass_scale=(0.8, 1.3), latency=(2, 2))
     assert variation.on(a) == {"beam_dropout", "mass_scale", "latency"}
     assert variation.structure(a) == variation.structure(b)
-    for other in (dataclasses.replace(b, lidar_bias=0.1), dataclasses.replace(b, dropout_reads=
-                  "zero"), dataclasses.replace(b, mass_scale=(1.0, 1.0)), NOMINAL):
+    others = [dataclasses.replace(b, **f) for f in ({"lidar_bias": 0.1}, {"dropout_reads":
+              "zero"}, {"mass_scale": (1.0, 1.0)})]
+    for other in others + [NOMINAL]:
         assert variation.structure(other) != variation.structure(a)
     assert variation.on(NOMINAL) == set() and not dynamics.active(NOMINAL)
     va, vb = variation.values(a), variation.values(b)

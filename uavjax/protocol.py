@@ -334,8 +334,8 @@ class Cell:
 # count, what the policy computes (Policy.signature) and how many fly at once; flights'
 # env programs by the setting's structure (its faults' and vehicle ranges' values are
 # inputs: uavjax.envs.variation) and the trial count, their policies by the signature
-# (BUG2's by the setting): other seeds, checkpoints, runs and approaches share them. _AHEAD: those
-# being compiled in compile_ahead's thread.
+# (BUG2's by the setting): other seeds, checkpoints, runs and approaches share them.
+# _AHEAD: those being compiled in compile_ahead's thread.
 _ROLLOUTS: dict[tuple, Any] = {}
 _AHEAD: dict[tuple, concurrent.futures.Future] = {}
 _POOL: concurrent.futures.ThreadPoolExecutor | None = None
