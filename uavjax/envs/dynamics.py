@@ -46,8 +46,9 @@ STREAM = 0xD7_4A_11C5  # the draws' own random stream, folded out of the reset's
 
 def active(config: EnvConfig) -> bool:
     """Whether any range is set (the env then draws a vehicle at every reset)."""
-    return bool(config.com_offset) or any(
-        tuple(getattr(config, k)) != off for k, off in RANGES.items())
+    from uavjax.envs import variation  # (it reads RANGES and FIELDS from here)
+
+    return not variation.on(config).isdisjoint(FIELDS)
 
 
 def ranges(config: EnvConfig) -> dict:

@@ -35,8 +35,8 @@ def key(rng: jax.Array) -> jax.Array:
 def active(config: EnvConfig) -> bool:
     """Whether any fault of the observation is on (velocity_noise_std acts in the
     physics)."""
-    return bool(config.lidar_noise_std or config.lidar_bias or config.beam_dropout
-                or config.stuck_beam is not None or config.target_noise_std)
+    observed = set(variation.FAULTS) - {"velocity_noise_std"}
+    return config.stuck_beam is not None or not variation.on(config).isdisjoint(observed)
 
 
 def label(fields: dict) -> str:
