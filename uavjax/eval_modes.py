@@ -492,6 +492,10 @@ def paper(run_dirs: list[Path], runs_root: Path | None, env_fields: dict, opts: 
                             for (_, scenario), env in settings.items()
                             for approach in protocol.ORDER if (approach, scenario) in entries])
     for (task, scenario), env in settings.items():
+        flown = [a for a in protocol.ORDER if (a, scenario) in entries]
+        # every approach's flights of the setting in one pool, so that none waits on another's
+        pooled = iter(protocol.evaluate_all(env, opts.trials, opts.seed,
+                                            [e for a in flown for e in entries[(a, scenario)]]))
         panels = []
         for approach in protocol.ORDER:
             key = (approach, scenario)
@@ -499,8 +503,7 @@ def paper(run_dirs: list[Path], runs_root: Path | None, env_fields: dict, opts: 
                 print(f"scenario {scenario} {task:8s} {approach:9s}: no run found, skipped")
                 results[(scenario, task, approach)] = None
                 continue
-            cell = protocol.Cell(protocol.evaluate_all(env, opts.trials, opts.seed,
-                                                       entries[key]))
+            cell = protocol.Cell([next(pooled) for _ in entries[key]])
             results[(scenario, task, approach)] = cell
             for r in cell.results:
                 m = r.metrics
