@@ -492,10 +492,9 @@ def paper(run_dirs: list[Path], runs_root: Path | None, env_fields: dict, opts: 
                             for (_, scenario), env in settings.items()
                             for approach in protocol.ORDER if (approach, scenario) in entries])
     for (task, scenario), env in settings.items():
-        flown = [a for a in protocol.ORDER if (a, scenario) in entries]
         # every approach's flights of the setting in one pool, so that none waits on another's
-        pooled = iter(protocol.evaluate_all(env, opts.trials, opts.seed,
-                                            [e for a in flown for e in entries[(a, scenario)]]))
+        pooled = iter(protocol.evaluate_all(env, opts.trials, opts.seed, [
+            e for a in protocol.ORDER for e in entries.get((a, scenario), [])]))
         panels = []
         for approach in protocol.ORDER:
             key = (approach, scenario)
