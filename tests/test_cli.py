@@ -15,7 +15,7 @@ import eval as eval_py
 import train as train_py
 from benchmarks import bench
 from uavjax import checkpoint, cli, configtree, launch, plot
-from uavjax.agents.config import TrainConfig
+from uavjax.agents.config import TrainConfig, approach_config
 from uavjax.configtree import diff
 from uavjax.envs.config import EnvConfig
 
@@ -150,25 +150,6 @@ def test_time_to_success_reads_the_first_crossing(tmp_path, capsys):
         time_to_success.main, ["--brax", "--seeds", "0,1"], capsys)
 
 
-@pytest.mark.slow
-def test_bench_compare_reads_train_options_and_alternates_two_trainers():
-    """`bench compare`'s options are train.py's (learning from the first step), and the two
-    chunks are timed in turn: one median per config, B / A their ratio."""
-    import dataclasses
-
-    from stub_env import TINY, StubEnv
-
-    cfg = bench.compare_config("bench", "--algo sac --tau 0.05 --batch-size 64")
-    assert (cfg.algo, cfg.tau, cfg.batch_size, cfg.learning_starts) == ("sac", 0.05, 64, 0)
-    assert bench.compare_config("bench", "--algo sac").critic_lr == 1e-3  # 3DDC-S's preset
-    configs = {"A": dataclasses.replace(TINY, learning_starts=0),
-               "B": dataclasses.replace(TINY, learning_starts=0, num_envs=16)}
-    row = bench.bench_compare(configs, seeds=2, chunks=3, env=StubEnv(TINY.env))
-    assert row["rounds"] == 3 and 0 <= row["rounds_faster"] <= 3
-    assert row["transitions_per_s_A"] > 0 and row["transitions_per_s_B"] > 0
-    assert row["ratio"] == row["transitions_per_s_B"] / row["transitions_per_s_A"]
-
-
 def test_every_config_field_is_an_option_with_its_help_and_default(capsys):
     parser, names = train_py._parser()
     evaluation = {"held_out_worlds", "lidar_bias", "dropout_reads", "stuck_beam",
@@ -229,12 +210,15 @@ def test_scripts_exit_2_without_a_traceback(args, message):
 
 
 def as_options(cfg: TrainConfig) -> list[str]:
-    """The train.py options that give `cfg` (its fields that differ from the defaults)."""
-    out = []
-    for name, _, value in diff(TrainConfig(), cfg):
+    """The train.py options that give `cfg` exactly (its fields that differ from the preset
+    of its algo and net, so that train.py runs the program that `cfg` compiles)."""
+    out = ["--algo", cfg.algo, "--net", cfg.net]
+    for name, _, value in diff(approach_config(algo=cfg.algo, net=cfg.net), cfg):
         name = name.split(".")[-1]
         if isinstance(value, bool):
             out.append(configtree.flag(name if value else "no_" + name))
+        elif value is None or value == ():
+            out += [configtree.flag(name), "none"]
         else:
             out += [configtree.flag(name),
                     *map(str, value if isinstance(value, tuple) else [value])]

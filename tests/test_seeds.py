@@ -188,14 +188,13 @@ def successes(run_dir) -> list[float]:
 
 @pytest.mark.slow
 def test_the_stop_rule_ends_a_seed_while_the_group_goes_on(tmp_path, capsys):
-    """--stop-success T --stop-evals 1 on the group of SEEDS (an easy stub: arrival within
-    1.2 m, so that the seeds' evaluations differ from the first): a seed whose evaluation
-    reaches T ends there (its checkpoint of that step its last, progress.csv's `stopped`
-    saying why) while the others go on to the end, the stopped seed's rows those of the run
-    without the rule; a resume trains only the seeds that go on, and a sweep's planning
-    counts the stopped seed as done."""
-    easy = dataclasses.replace(TINY, env=dataclasses.replace(TINY.env, arrival_radius=1.2),
-                               eval_every=128)
+    """--stop-success T --stop-evals 1 on TINY's group of SEEDS (the trainer of the tests
+    above; their evaluations differ: one seed reaches a success that another never does): a
+    seed whose evaluation reaches T ends there (its checkpoint of that step its last,
+    progress.csv's `stopped` saying why) while the others go on to the end, the stopped
+    seed's rows those of the run without the rule; a resume trains only the seeds that go
+    on, and a sweep's planning counts the stopped seed as done."""
+    easy = dataclasses.replace(TINY, eval_every=128)
     group(easy, tmp_path / "plain")
     history = {s: successes(training.seed_dir(tmp_path / "plain", s)) for s in SEEDS}
     # The best seed's best evaluation after the first (not reached by every seed).

@@ -17,7 +17,7 @@ from conftest import learning_config
 from test_cli import as_options, one_line_exit_2
 from stub_env import CONFIG as STUB
 from stub_env import TINY, StubEnv, tiny
-from benchmarks import reliability
+from benchmarks import bench, reliability
 from uavjax import checkpoint, training
 from uavjax.agents.config import Stage, TrainConfig
 from uavjax.plot import moving_average, reward_figure, success_figure
@@ -86,13 +86,17 @@ def test_train_runs_resumes_and_refuses_a_mismatched_resume(tmp_path, capsys):
         train_py.main, [*options, "--run-dir", str(run_dir)], capsys)
 
 
+def from_the_first_step(algo: str, net: str, dtype: str) -> TrainConfig:
+    return tiny(algo=algo, net=net, learning_starts=0, matmul_dtype=dtype)
+
+
 @pytest.mark.parametrize("algo, net, dtype", [  # every algorithm and both nets in the
     ("td3", "lstm", "float32"),                  # loop; the updates of all six pairs are in
     ("sac", "mlp", "bfloat16"),                  # test_agents
     pytest.param("sac", "mlp", "float32", marks=pytest.mark.slow),
     pytest.param("ddpg", "lstm", "float32", marks=pytest.mark.slow)])
 def test_every_algorithm_and_net_trains_without_nan(algo, net, dtype):
-    cfg = tiny(algo=algo, net=net, learning_starts=0, matmul_dtype=dtype)
+    cfg = from_the_first_step(algo, net, dtype)
     trainer = training.make_trainer(cfg, StubEnv(cfg.env))
     ts = trainer.init()
     fresh = types(ts)
@@ -110,6 +114,21 @@ def test_every_algorithm_and_net_trains_without_nan(algo, net, dtype):
     assert int(ts.updates) == learned * cfg.updates_per_step
     assert int(ts.env_steps) == 3 * cfg.chunk_steps
     jax.tree.map(lambda x: np.testing.assert_array_equal(np.isfinite(x), True), ts.params)
+
+
+def test_bench_compare_reads_train_options_and_alternates_two_trainers():
+    """`bench compare`'s options are train.py's (learning from the first step), and the two
+    chunks are timed in turn: one median per config, B / A their ratio. (Its trainers are
+    the two above that the fast tier runs: nothing compiles again.)"""
+    cfg = bench.compare_config("bench", "--algo sac --tau 0.05 --batch-size 64")
+    assert (cfg.algo, cfg.tau, cfg.batch_size, cfg.learning_starts) == ("sac", 0.05, 64, 0)
+    assert bench.compare_config("bench", "--algo sac").critic_lr == 1e-3  # 3DDC-S's preset
+    configs = {"A": from_the_first_step("td3", "lstm", "float32"),
+               "B": from_the_first_step("sac", "mlp", "bfloat16")}
+    row = bench.bench_compare(configs, seeds=1, chunks=3, env=StubEnv(STUB))
+    assert row["rounds"] == 3 and 0 <= row["rounds_faster"] <= 3
+    assert row["transitions_per_s_A"] > 0 and row["transitions_per_s_B"] > 0
+    assert row["ratio"] == row["transitions_per_s_B"] / row["transitions_per_s_A"]
 
 
 @pytest.mark.slow
