@@ -150,6 +150,20 @@ def test_time_to_success_reads_the_first_crossing(tmp_path, capsys):
         time_to_success.main, ["--brax", "--seeds", "0,1"], capsys)
 
 
+def test_the_scripts_keep_a_compilation_cache_the_process_set_up(monkeypatch, tmp_path):
+    """train.py and eval.py called in a process that has its own cache (the tests', which
+    keeps programs of any compile time) leave it as it is."""
+    import jax
+
+    before = (jax.config.jax_compilation_cache_dir,
+              jax.config.jax_persistent_cache_min_compile_time_secs)
+    assert before[0] and before[1] == 0
+    monkeypatch.setenv("UAVJAX_JAX_CACHE", str(tmp_path))
+    cli.enable_compilation_cache()
+    assert (jax.config.jax_compilation_cache_dir,
+            jax.config.jax_persistent_cache_min_compile_time_secs) == before
+
+
 def test_every_config_field_is_an_option_with_its_help_and_default(capsys):
     parser, names = train_py._parser()
     evaluation = {"held_out_worlds", "lidar_bias", "dropout_reads", "stuck_beam",

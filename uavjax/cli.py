@@ -18,11 +18,14 @@ from uavjax.errors import UsageError
 def enable_compilation_cache() -> None:
     """Persistent JAX compilation cache in $UAVJAX_JAX_CACHE, when set: a second run of a
     command skips most of its compile time. Off by default: jaxlib 0.9.2 logs a screen of
-    harmless "Loading XLA:CPU AOT result" lines whenever it reads that cache."""
+    harmless "Loading XLA:CPU AOT result" lines whenever it reads that cache. A process
+    that set up its own cache (the tests', which keeps every program) keeps it."""
     path = os.environ.get("UAVJAX_JAX_CACHE")
     if path:
         import jax
 
+        if jax.config.jax_compilation_cache_dir:
+            return
         jax.config.update("jax_compilation_cache_dir", path)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
