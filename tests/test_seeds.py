@@ -194,14 +194,14 @@ def test_the_stop_rule_ends_a_seed_while_the_group_goes_on(tmp_path, capsys):
     progress.csv's `stopped` saying why) while the others go on to the end, the stopped
     seed's rows those of the run without the rule; a resume trains only the seeds that go
     on, and a sweep's planning counts the stopped seed as done."""
-    easy = dataclasses.replace(TINY, eval_every=128)
-    group(easy, tmp_path / "plain")
+    no_rule = dataclasses.replace(TINY, eval_every=128)
+    group(no_rule, tmp_path / "plain")
     history = {s: successes(training.seed_dir(tmp_path / "plain", s)) for s in SEEDS}
     # The best seed's best evaluation after the first (not reached by every seed).
     first = max(SEEDS, key=lambda s: max(history[s][1:-1]))
     target = max(history[first][1:-1])
     assert any(max(h[1:]) < target for h in history.values()), history
-    rule = dataclasses.replace(easy, stop_success=target, stop_evals=1)
+    rule = dataclasses.replace(no_rule, stop_success=target, stop_evals=1)
     group(rule, tmp_path / "rule")
     for s in SEEDS:
         run = training.seed_dir(tmp_path / "rule", s)
@@ -214,15 +214,15 @@ def test_the_stop_rule_ends_a_seed_while_the_group_goes_on(tmp_path, capsys):
             assert rows(run / "progress.csv")[-1]["stopped"] == \
                 f"success held {target:g} for 1 evaluation"
         else:  # to the end
-            assert checkpoint.latest_step(run) == easy.total_steps
+            assert checkpoint.latest_step(run) == no_rule.total_steps
             assert rows(run / "progress.csv")[-1]["stopped"] in ("total steps",
                                                                  f"success held {target:g} "
                                                                  "for 1 evaluation")
     assert checkpoint.latest_step(training.seed_dir(tmp_path / "rule", first)) < \
-        easy.total_steps
+        no_rule.total_steps
     # Resumed longer, only the seeds that went on train; the stopped one stays as it was.
     before = rows(training.seed_dir(tmp_path / "rule", first) / "progress.csv")
-    longer = dataclasses.replace(rule, total_steps=easy.total_steps + 256)
+    longer = dataclasses.replace(rule, total_steps=no_rule.total_steps + 256)
     final = group(longer, tmp_path / "rule", resume=True)
     assert rows(training.seed_dir(tmp_path / "rule", first) / "progress.csv") == before
     assert final[SEEDS.index(first)]["stopped"].startswith("success held")
