@@ -27,12 +27,16 @@ jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 import uavjax.envs as envs  # noqa: E402
 from uavjax.agents.config import TrainConfig  # noqa: E402
 
-# pytest-xdist (--dist loadfile) hands each worker whole files in collection order; started
-# last, the longest files leave the other worker idle. These run first, longest first (by
-# the full suite's per-file times of 2026-12-22), the rest in their usual order.
-LONGEST_FIRST = ["test_training.py", "test_sharding.py", "test_dynamics.py", "test_seeds.py",
-                 "test_eval.py", "test_zoo.py", "test_faults.py", "test_env.py",
-                 "test_worlds.py", "test_agents.py", "test_video.py"]
+# pytest-xdist (--dist loadfile --no-loadscope-reorder) hands each worker whole files in
+# collection order, the next as a worker's file is down to its last two tests; started last,
+# the longest files leave the other worker idle. These run first, longest first (by the
+# cold suite's per-file times of 2026-12-25), the rest in their usual order. test_training
+# and test_sharding start together, so that the sharded run finds the td3 learning run's
+# program in the cache (tests/sharded_run.py).
+LONGEST_FIRST = ["test_training.py", "test_sharding.py", "test_dynamics.py", "test_eval.py",
+                 "test_seeds.py", "test_env.py", "test_agents.py", "test_zoo.py",
+                 "test_faults.py", "test_worlds.py", "test_video.py", "test_gymnasium.py",
+                 "test_reward.py"]
 
 
 def pytest_collection_modifyitems(items):

@@ -98,18 +98,20 @@ def main(parts: list[str]) -> None:
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
     assert len(jax.devices()) == 2, jax.devices()
     out = {}
-    if "real" in parts:
-        from conftest import NEAR
-        import uavjax.envs as envs
-
-        cfg = dataclasses.replace(TINY, env=NEAR, learning_starts=0)
-        env = envs.UAVNavEnv(cfg.env)
-        # no evaluation compared here: the stub's covers the evaluation split
-        out["real"] = {"envs": compare([0], env, cfg, chunks=2, evaluate=False)}
     if "stub" in parts:  # TINY, as the parent's and "port"'s runs: one compile each
         env = StubEnv(TINY.env)
         out["stub"] = {"envs": compare([0], env, TINY, chunks=3),  # one seed: its 8 envs split
                        "seeds": compare([0, 1], env, TINY, chunks=3)}  # two: one per device
+    if "real" in parts:  # after the stub's: by then the parent's td3 learning run has
+        # compiled the one-device reference (tests/test_training.py), which the cache keeps
+        from conftest import learning_config
+        import uavjax.envs as envs
+
+        cfg = learning_config("td3")
+        env = envs.UAVNavEnv(cfg.env)
+        # three chunks of 800 transitions: the third learns (learning_starts 2 000); no
+        # evaluation compared here: the stub's covers the evaluation split
+        out["real"] = {"envs": compare([0], env, cfg, chunks=3, evaluate=False)}
     if "port" in parts:
         env = StubEnv(TINY.env)
         out["port"] = train_and_resume(env, TINY, parts[parts.index("port") + 1])

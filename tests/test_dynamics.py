@@ -14,7 +14,7 @@ from test_cli import one_line_exit_2
 
 import uavjax.envs as envs
 from uavjax import cli
-from uavjax.envs import controller, dynamics, wind, wrappers
+from uavjax.envs import controller, dynamics, variation, wind, wrappers
 from uavjax.errors import UsageError
 
 CALM = jnp.zeros(3)
@@ -142,10 +142,13 @@ def test_neutral_draws_fly_the_nominal_env_bit_for_bit(windy2):
         a, b = jax.vmap(windy2.step)(a, actions), step(b, actions)
     gusty = envs.make(scenario=2, task="nav", wind=True, wind_sigma_scale=(2.0, 2.0),
                       wind_max=10.0)
-    calm = envs.make(scenario=2, task="nav", wind=True, wind_max=10.0)
-    w2 = jax.jit(jax.vmap(gusty.reset))(keys).info["wind"]
-    w1 = jax.jit(jax.vmap(calm.reset))(keys).info["wind"]
-    np.testing.assert_allclose(w2, 2 * w1, rtol=1e-6)
+    # one program for both scales (the scale an input: variation.values); the reset's wind
+    # only (XLA leaves out the rest)
+    wind_of = jax.jit(jax.vmap(lambda values, key: gusty.varied(values).reset(key).info["wind"],
+                               (None, 0)))
+    calm = dataclasses.replace(gusty.config, wind_sigma_scale=(1.0, 1.0))
+    np.testing.assert_allclose(wind_of(variation.values(gusty.config), keys),
+                               2 * wind_of(variation.values(calm), keys), rtol=1e-6)
 
 
 @pytest.mark.slow  # compiles two wrapped envs

@@ -68,9 +68,10 @@ def test_no_nan_over_1000_random_steps_of_64_envs(windy2):
     assert float(jnp.max(jnp.abs(s.info["wind"]))) <= 0.175
 
 
-@pytest.mark.slow  # compiles an env of its own
+@pytest.mark.slow
 def test_reset_and_step_trace_once():
-    env = envs.make(scenario=1, task="nav", wind=True)
+    # windy2's env afresh: traced here, compiled by the cache (windy2's programs)
+    env = envs.make(scenario=2, task="nav", wind=True)
     reset = jax.jit(chex.assert_max_traces(env.reset, n=1))
     step = jax.jit(chex.assert_max_traces(env.step, n=1))
     s = reset(jax.random.PRNGKey(0))
@@ -153,10 +154,13 @@ def test_blocked_targets_in_random_worlds():
     for p in (0.0, 1.0):
         env = envs.UAVNavEnv(envs.EnvConfig(scenario="random", wind=False,
                                             num_pillars=(4, 8), blocked_targets=p))
-        states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(1), 256))
-        starts = jax.vmap(env.position)(states.data)
-        fraction.append(float(jnp.mean(jax.vmap(env.is_blocked)(
-            starts, states.info["target"], states.info["layout"]))))
+        def drawn(key):  # what the test reads of a reset (XLA leaves out the rest)
+            s = env.reset(key)
+            return env.position(s.data), s.info["target"], s.info["layout"]
+
+        starts, targets, layouts = jax.jit(jax.vmap(drawn))(
+            jax.random.split(jax.random.PRNGKey(1), 256))
+        fraction.append(float(jnp.mean(jax.vmap(env.is_blocked)(starts, targets, layouts))))
     assert fraction[0] < 0.3 and fraction[1] > 0.7, fraction
 
 

@@ -71,7 +71,7 @@ def test_sharded_equals_single_device_in_the_stub(two_devices):
 
 @pytest.mark.slow
 def test_sharded_equals_single_device_in_the_real_env(two_devices):
-    check(two_devices["real"]["envs"], axis=1, shard_shape=[1, 4, 26], rtol=1e-4)
+    check(two_devices["real"]["envs"], axis=1, shard_shape=[1, 8, 26], rtol=1e-4)
 
 
 @pytest.mark.slow

@@ -19,10 +19,17 @@ from uavjax.envs.config import OBSTACLE_CLEARANCE
 N = 12  # layouts per test
 
 
+def layouts(env):
+    """The obstacle layouts that `env`'s resets draw from a batch of keys, jitted: the
+    reset's own code, with its kinematics and lidar scan left out by XLA (nothing returned
+    reads them), so that a test compiles a fraction of the reset."""
+    return jax.jit(jax.vmap(lambda key: env.reset(key).info["layout"]))
+
+
 @pytest.fixture(scope="module")
 def world_env():
     env = envs.make(scenario="random", wind=False)
-    return env, jax.jit(jax.vmap(env.reset))
+    return env, layouts(env)
 
 
 def reference_model(layout, k: int) -> mujoco.MjModel:
@@ -48,27 +55,25 @@ class _Env:  # what c_ranges reads
 
 def test_lidar_matches_mj_ray_on_random_layouts(world_env):
     env = envs.make(scenario="random", wind=False, num_boxes=(1, 4))  # boxes too
-    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(1), N))
-    layout = jax.device_get(state.info["layout"])
+    layout = jax.device_get(layouts(env)(jax.random.split(jax.random.PRNGKey(1), N)))
     assert np.all(worlds.count(layout) >= 1)
     data0 = mjx.make_data(env.mjx_model)
 
     @jax.jit
-    def ranges(info, qpos):
-        model = env.model(info)
+    def ranges(layout, qpos):
+        model = env.model({"layout": layout})
         return env.scan(mjx.kinematics(model, data0.replace(qpos=qpos)), model=model)
 
     rng = np.random.default_rng(0)
     hits = 0
     for k in range(N):
         ref_model = reference_model(layout, k)
-        info = jax.tree.map(lambda x: x[k], state.info)
+        one = jax.tree.map(lambda x: x[k], layout)
         poses = random_poses(rng, 40, 1)
-        clear = np.asarray(worlds.clearance(jax.tree.map(lambda x: x[k], layout),
-                                            jnp.asarray(poses[:, :2], jnp.float32)))
+        clear = np.asarray(worlds.clearance(one, jnp.asarray(poses[:, :2], jnp.float32)))
         poses = poses[clear > 0.3][:6]  # outside the obstacles
         for q in poses:
-            ours = np.asarray(ranges(info, jnp.asarray(q, jnp.float32)))
+            ours = np.asarray(ranges(one, jnp.asarray(q, jnp.float32)))
             ref = c_ranges(_Env(ref_model), q, 20)
             np.testing.assert_allclose(ours, ref, atol=1e-3)
             hits += 1
@@ -104,10 +109,10 @@ def test_starts_and_targets_keep_clear_of_every_obstacle():
 
 def test_held_out_world_ids_and_the_same_id_the_same_world(world_env):
     keys = jax.random.split(jax.random.PRNGKey(3), 64)
-    train = world_env[1](keys).info["layout"]
+    train = world_env[1](keys)
     # held out, and never scenario 2's risers even where training would mix them in
     held_env = envs.make(scenario="random", wind=False, held_out_worlds=True, riser_worlds=1.0)
-    held = jax.jit(jax.vmap(held_env.reset))(keys).info["layout"]
+    held = layouts(held_env)(keys)
     assert np.all(np.asarray(train.world) < worlds.HELD_OUT)
     assert np.all(np.asarray(held.world) >= worlds.HELD_OUT)
     again = worlds.sample(held.world[5], (0, 8), (0.3, 0.8), (0, 0), (0.3, 0.6),
@@ -116,11 +121,9 @@ def test_held_out_world_ids_and_the_same_id_the_same_world(world_env):
 
 
 def test_scenario_2_is_a_member_of_the_family(world_env):
-    env, reset = world_env
+    env = world_env[0]
     s2 = envs.make(scenario=2, wind=False)
-    state = reset(jax.random.split(jax.random.PRNGKey(4), 1))
-    info = jax.tree.map(lambda x: x[0], state.info)
-    info = {**info, "layout": worlds.risers()}
+    info = {"layout": worlds.risers()}  # all that the model of a random world reads
     data_r, data_2 = mjx.make_data(env.mjx_model), mjx.make_data(s2.mjx_model)
     poses = random_poses(np.random.default_rng(5), 30, 2)
 
@@ -173,9 +176,9 @@ def test_riser_worlds_mix_scenario_2_into_training(world_env):
     """A fraction `riser_worlds` of the training layouts are scenario 2's risers, the rest
     the family's own (held-out worlds never: test_held_out_world_ids_...)."""
     keys = jax.random.split(jax.random.PRNGKey(7), 256)
-    plain = jax.device_get(world_env[1](keys).info["layout"])
+    plain = jax.device_get(world_env[1](keys))
     env = envs.make(scenario="random", wind=False, riser_worlds=0.5)
-    mixed = jax.device_get(jax.jit(jax.vmap(env.reset))(keys).info["layout"])
+    mixed = jax.device_get(layouts(env)(keys))
     risers = jax.device_get(worlds.risers())
     is_risers = ((mixed.world == -1) & np.all(mixed.active == risers.active, axis=1)
                  & np.all(mixed.xy == risers.xy, axis=(1, 2))
