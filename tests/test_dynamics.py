@@ -146,9 +146,9 @@ def test_neutral_draws_fly_the_nominal_env_bit_for_bit(windy2):
     # only (XLA leaves out the rest)
     wind_of = jax.jit(jax.vmap(lambda values, key: gusty.varied(values).reset(key).info["wind"],
                                (None, 0)))
-    calm = dataclasses.replace(gusty.config, wind_sigma_scale=(1.0, 1.0))
-    np.testing.assert_allclose(wind_of(variation.values(gusty.config), keys),
-                               2 * wind_of(variation.values(calm), keys), rtol=1e-6)
+    doubled = dataclasses.replace(gusty.config, wind_sigma_scale=(4.0, 4.0))
+    np.testing.assert_allclose(wind_of(variation.values(doubled), keys),
+                               2 * wind_of(variation.values(gusty.config), keys), rtol=1e-6)
 
 
 @pytest.mark.slow  # compiles two wrapped envs

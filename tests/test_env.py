@@ -68,9 +68,8 @@ def test_no_nan_over_1000_random_steps_of_64_envs(windy2):
     assert float(jnp.max(jnp.abs(s.info["wind"]))) <= 0.175
 
 
-@pytest.mark.slow
 def test_reset_and_step_trace_once():
-    # windy2's env afresh: traced here, compiled by the cache (windy2's programs)
+    # windy2's env afresh: its programs are the fixture's (one compile for both: the cache)
     env = envs.make(scenario=2, task="nav", wind=True)
     reset = jax.jit(chex.assert_max_traces(env.reset, n=1))
     step = jax.jit(chex.assert_max_traces(env.step, n=1))
