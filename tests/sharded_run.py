@@ -102,8 +102,9 @@ def main(parts: list[str]) -> None:
         env = StubEnv(TINY.env)
         out["stub"] = {"envs": compare([0], env, TINY, chunks=3),  # one seed: its 8 envs split
                        "seeds": compare([0, 1], env, TINY, chunks=3)}  # two: one per device
-    if "real" in parts:  # after the stub's: by then the parent's td3 learning run has
-        # compiled the one-device reference (tests/test_training.py), which the cache keeps
+    if "real" in parts:  # after the stub's, so that the parent's td3 learning run
+        # (tests/test_training.py), which compiles the same one-device reference, has more
+        # time to put it in the cache first
         from conftest import learning_config
         import uavjax.envs as envs
 
