@@ -8,6 +8,8 @@ beam count.
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -41,10 +43,15 @@ def scan(
     """
     origin = data.site_xpos[site_id]
     world_dirs = jnp.asarray(directions) @ data.site_xmat[site_id].T
-
-    def one(vec):
-        dist, _ = mjx.ray(mx, data, origin, vec, bodyexclude=body_id)
-        return dist
-
-    dist = jax.vmap(one)(world_dirs)
+    dist = _distances(mx, data, origin, world_dirs, body_id)
     return jnp.where(dist < 0, max_range, jnp.minimum(dist, max_range))
+
+
+@functools.partial(jax.jit, static_argnames="body_id")
+def _distances(mx: mjx.Model, data: mjx.Data, origin: jnp.ndarray, world_dirs: jnp.ndarray,
+               body_id: int) -> jnp.ndarray:
+    """`mjx.ray`'s distance along each of `world_dirs` (-1: a miss); jitted once for the
+    process, as the env's mjx.step (uavjax.envs.navigation), so that every program that
+    reads the lidar of one scene reuses one trace of it."""
+    return jax.vmap(lambda vec: mjx.ray(mx, data, origin, vec, bodyexclude=body_id)[0])(
+        world_dirs)

@@ -44,6 +44,12 @@ from uavjax.envs.config import (
 _CANDIDATES = 32
 # Points along a start-target segment where `blocked_targets` looks for an obstacle.
 _SEGMENT_POINTS = 32
+# MJX's step and kinematics, jitted once for the process: JAX keeps a jitted function's
+# trace by the types of its arguments, so every program that steps or resets an env of one
+# scene (a training chunk, an evaluation's flight, the wrapped env's step) reuses one trace
+# of MJX's Python instead of tracing it anew; XLA inlines them into each program.
+_mjx_step = jax.jit(mjx.step)
+_mjx_kinematics = jax.jit(mjx.kinematics)
 
 
 @struct.dataclass
@@ -233,7 +239,7 @@ class UAVNavEnv(brax_base.Env):
         data0 = self._data0.replace(qpos=qpos)
         if "rotor_tau" in self._on:  # the rotors start at hover thrust
             data0 = data0.replace(ctrl=dynamics.hover_ctrl(self.controller(info)))
-        data = mjx.kinematics(model, data0)
+        data = _mjx_kinematics(model, data0)
         w = (wind.initial(k_wind, cfg.wind_theta, self._wind_sigma(info), cfg.wind_max)
              if cfg.wind else jnp.zeros(3))
         prev_action = jnp.zeros(3)
@@ -376,7 +382,7 @@ class UAVNavEnv(brax_base.Env):
                 ctrl = dynamics.lag(d.ctrl, ctrl, vehicle["rotor_tau"], cfg.physics_dt)
             drag = wind.drag_force(air, vel, drag_coeff)
             xfrc = d.xfrc_applied.at[body, :3].set(drag)
-            return mjx.step(model, d.replace(ctrl=ctrl, xfrc_applied=xfrc)), None
+            return _mjx_step(model, d.replace(ctrl=ctrl, xfrc_applied=xfrc)), None
 
         data, _ = jax.lax.scan(substep, data, (steps, times, keys))
         return data
