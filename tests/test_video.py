@@ -11,7 +11,7 @@ import pytest
 from PIL import Image
 
 import eval as eval_py
-from uavjax import video
+from uavjax import evaluation, video
 
 SHORT = ["--approach", "bug2", "--scenario", "1", "--trials", "3", "--episode-length", "10"]
 HOLD = 5  # video.frames' default
@@ -62,9 +62,9 @@ def test_mp4_and_the_scene_drawn(tmp_path):
     from uavjax import protocol
 
     env = envs.make(scenario=1, wind=False, episode_length=10)
-    rec = video.record(env, still, no_carry, None,
-                       jax.random.split(protocol.trial_key(0), 3)[:1])
-    assert rec.qpos.shape == (11, 1, env.mj_model.nq) and rec.live[0, 0]
+    rec = video.record(evaluation.Flight(env, 2), still, no_carry, None,
+                       protocol.trial_key(0), 1)
+    assert rec.qpos.shape == (11, 1, env.mj_model.nq) and rec.live.all()
     images = list(video.frames(env, rec, height=120, width=160, hold=0))
     assert len(images) == int(rec.live.sum()) and images[0].shape == (120, 160, 3)
     path = video.write_video(tmp_path / "v.mp4", images, fps=10)
@@ -103,7 +103,8 @@ def test_a_random_worlds_obstacles_are_drawn_per_trial():
 
     env = envs.make(scenario="random", wind=False, episode_length=2, num_pillars=(8, 8),
                     pillar_radius=(0.8, 0.8))
-    rec = video.record(env, still, no_carry, None, jax.random.split(jax.random.PRNGKey(0), 1))
+    rec = video.record(evaluation.Flight(env, 1), still, no_carry, None,
+                       jax.random.PRNGKey(0), 1)
     assert int(rec.layout.active.sum()) >= 6  # (a slot may find no room)
 
     def pillar_pixels(rec):

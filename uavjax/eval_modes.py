@@ -25,7 +25,7 @@ import numpy as np
 import uavjax.envs as envs
 from uavjax import checkpoint, paths, plot, protocol, report, zoo
 from uavjax.agents.config import approach_of
-from uavjax.envs import dynamics, faults
+from uavjax.envs import dynamics, faults, variation
 from uavjax.errors import UsageError
 from uavjax.policy import Policy, load_policy
 
@@ -213,13 +213,11 @@ def _evaluate_one(env, opts: Options, policy: Policy | None, run_dir: Path | Non
 def film(env, policy: Policy | None, trials: int, seed: int, count: int, path: Path) -> Path:
     """A video of the first `count` of the evaluation's `trials` trials of `seed`, as flown
     in it (BUG2 where `policy` is None)."""
-    import jax
-
     from uavjax import video
 
-    fn, init = protocol.rollout_policy(env, policy)
-    keys = jax.random.split(protocol.trial_key(seed), trials)[:count]
-    rec = video.record(env, fn, init, None if policy is None else policy.params, keys)
+    flight, fn, init = protocol.stepped(env, trials, policy)  # the evaluation's programs
+    rec = video.record(flight, fn, init, None if policy is None else policy.params,
+                       protocol.trial_key(seed), count, variation.values(env.config))
     return video.write_video(path, video.frames(env, rec), fps=2 / env.dt)
 
 

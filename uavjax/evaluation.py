@@ -165,7 +165,7 @@ class Flight:
 
     def __init__(self, env: UAVNavEnv, num_episodes: int, max_steps: int | None = None,
                  record: bool = False, constrain: Callable[[Any], Any] | None = None):
-        self.num_episodes = num_episodes
+        self.env, self.num_episodes = env, num_episodes
         self.limit = env.episode_length if max_steps is None else max_steps
         self.values = variation.values(env.config)
         self.on = variation.on(env.config)
@@ -190,19 +190,26 @@ class Flight:
         return state
 
     def fly(self, policy: RolloutPolicy, init_carry: Callable[[tuple[int, ...]], Any],
-            params, key: jax.Array, values: dict | None = None) -> EpisodeStats:
+            params, key: jax.Array, values: dict | None = None,
+            observe: Callable[[Any, jax.Array], None] | None = None) -> EpisodeStats:
         """`policy` jitted (it runs once per control step); `values`: those of an env of
-        this flight's structure (uavjax.envs.variation.values)."""
+        this flight's structure (uavjax.envs.variation.values); `observe(state, done)`, if
+        given, is called with the episodes' states after the reset and after every control
+        step, `done` marking the episodes ended by then (what uavjax.video records)."""
         if values is not None and variation.set_on(values) != self.on:
             raise ValueError(f"a flight of an env with {sorted(self.on)} on cannot fly one "
                              f"with {sorted(variation.set_on(values))} on")
         values = jax.device_put(self.values if values is None else values)
         state, done, stats = self.begin(values, key)
+        if observe is not None:
+            observe(state, done)
         carry = init_carry((self.num_episodes,))
         for t in range(self.limit):
             action, carry = policy(params, state, carry)
             state, done, stats, all_done = self.advance(values, jnp.int32(t), state, action,
                                                          done, stats)
+            if observe is not None:
+                observe(state, done)
             if all_done:
                 break
         return _finish(done, stats)

@@ -404,11 +404,19 @@ def _actor(env, trials: int, policy: Policy | None):
     return (jax.jit(fn) if policy is None else fn), init  # on_obs(jitted apply)
 
 
-def _stepped_rollout(env, trials: int, policy: Policy | None):
-    """`rollout(params, key) -> EpisodeStats` of `policy`'s trials stepped from Python
-    (evaluation.Flight.fly), its programs compiled before, being compiled ahead, or made now."""
+def stepped(env, trials: int, policy: Policy | None):
+    """(flight, jitted rollout policy, initial carry) with which `evaluate` flies `policy`'s
+    `trials` (BUG2 when None) stepped from Python (evaluation.Flight.fly), as on a CPU: the
+    programs compiled before, being compiled ahead, or made now (uavjax.video films with
+    them)."""
     flight = _cached(_flight_key(env, trials), lambda: _flight(env, trials))
-    fn, init = _cached(_actor_key(env, trials, policy), lambda: _actor(env, trials, policy))
+    return (flight, *_cached(_actor_key(env, trials, policy),
+                             lambda: _actor(env, trials, policy)))
+
+
+def _stepped_rollout(env, trials: int, policy: Policy | None):
+    """`rollout(params, key) -> EpisodeStats` of `policy`'s trials (`stepped`)."""
+    flight, fn, init = stepped(env, trials, policy)
     return functools.partial(flight.fly, fn, init, values=variation.values(env.config))
 
 

@@ -1,12 +1,13 @@
 """Videos of evaluation trials: MuJoCo's offscreen renderer (`mujoco.Renderer`).
 
-`record(env, policy, init_carry, params, keys)` flies the trials of `keys` in one jitted
-scan and keeps every control step's vehicle pose, target and lidar ranges; `write_video`
-renders them: the arena (walls drawn see-through), the obstacles, the vehicle, the target
-(a green sphere of the arrival radius), the 20 lidar rays (red where an obstacle is nearer
-than 1 m) and the path flown so far, one frame per control step, trial after trial, to an
-MP4 (imageio-ffmpeg, the `video` extra) or a GIF (Pillow). `python eval.py --run-dir RUN
---video` (and `--approach bug2 --video`) films the first trials of the evaluation set.
+`record(flight, policy, init_carry, params, key, count)` flies an evaluation's trials with
+its own compiled programs (uavjax.evaluation.Flight) and keeps every control step's vehicle
+pose, target and lidar ranges of the first `count`; `frames` and `write_video` render them:
+the arena (walls drawn see-through), the obstacles, the vehicle, the target (a green sphere
+of the arrival radius), the 20 lidar rays (red where an obstacle is nearer than 1 m) and the
+path flown so far, one frame per control step, trial after trial, to an MP4 (imageio-ffmpeg,
+the `video` extra) or a GIF (Pillow). `python eval.py --run-dir RUN --video` (and
+`--approach bug2 --video`) films the first trials of the evaluation set.
 
 Headless machines need an offscreen OpenGL, chosen by `MUJOCO_GL` before MuJoCo is imported:
 `import uavjax` sets `MUJOCO_GL` to `egl` or `osmesa` (whichever library is installed) on
@@ -51,36 +52,30 @@ class Recording:
     """In a random world: each trial's obstacles (uavjax.envs.worlds.Layout, batched)."""
 
 
-def record(env, policy: Callable, init_carry: Callable, params: Any, keys: jax.Array,
-           max_steps: int | None = None) -> Recording:
-    """Fly one trial per key (a rollout policy of uavjax.evaluation: `policy(params, state,
-    carry)`), keeping what the video draws."""
-    limit = env.episode_length if max_steps is None else max_steps
-    num = keys.shape[0]
-    reset, step = jax.vmap(env.reset), jax.vmap(env.step)
-    beams = env.config.num_beams
+def record(flight, policy: Callable, init_carry: Callable, params: Any, key: jax.Array,
+           count: int, values: dict | None = None) -> Recording:
+    """Fly `flight`'s episodes of `key` (a uavjax.evaluation.Flight: the evaluation's own
+    programs, so the trials are the evaluation's as it flew them) with a rollout policy of
+    uavjax.evaluation (`policy(params, state, carry)`), keeping what the video draws of the
+    first `count`."""
+    if not 1 <= count <= flight.num_episodes:
+        raise ValueError(f"count must be in 1..{flight.num_episodes}, got {count}")
+    beams = flight.env.config.num_beams
+    steps, ended = [], [np.zeros(count, bool)]
 
-    @jax.jit
-    def run(params, keys):
-        state = reset(keys)
+    def observe(state, done):
+        steps.append(Recording(np.asarray(state.pipeline_state.qpos)[:count],
+                               np.asarray(state.info["target"])[:count],
+                               np.asarray(state.obs)[:count, :beams], ~ended[0]))
+        if len(steps) == 1 and "layout" in state.info:
+            steps[0] = steps[0].replace(layout=jax.tree.map(
+                lambda x: np.asarray(x)[:count], state.info["layout"]))
+        ended[0] = np.asarray(done)[:count]
 
-        def body(c, _):
-            state, carry, live = c
-            action, carry = policy(params, state, carry)
-            state = step(state, action)
-            live = live & ~(c[0].done > 0)
-            frame = Recording(state.pipeline_state.qpos, state.info["target"],
-                              state.obs[:, :beams], live)
-            return (state, carry, live), frame
-
-        first = Recording(state.pipeline_state.qpos, state.info["target"],
-                          state.obs[:, :beams], jnp.ones((num,), bool))
-        _, frames = jax.lax.scan(body, (state, init_carry((num,)), jnp.ones((num,), bool)),
-                                 None, length=limit)
-        rec = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, frames)
-        return rec.replace(layout=state.info.get("layout"))
-
-    return jax.device_get(run(params, keys))
+    flight.fly(policy, init_carry, params, key, values, observe)
+    layout = steps[0].layout
+    return jax.tree.map(lambda *x: np.stack(x), *[r.replace(layout=None) for r in steps]
+                        ).replace(layout=layout)
 
 
 def _renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
