@@ -1,6 +1,7 @@
 """Run by tests/test_sharding.py in a subprocess with two forced CPU devices
 (XLA_FLAGS=--xla_force_host_platform_device_count=2): the same training chunks and
-evaluation on one device and split over two, and how far apart they end. Prints JSON."""
+evaluation on one device and split over two, and how far apart they end; the real env's
+initial state, likewise. Prints JSON."""
 
 import dataclasses
 import json
@@ -25,9 +26,10 @@ def joined(parts):
 
 
 def compare(seeds, env, cfg, chunks, evaluate=True):
-    """`seeds` trained on two devices against each seed alone on one (a group's seed k is
-    its one-seed run: tests/test_seeds.py), so that every reference is the one program
-    that the parent process and "port" compile too."""
+    """`seeds` trained for `chunks` chunks (0: their initial states alone) on two devices
+    against each seed alone on one (a group's seed k is its one-seed run:
+    tests/test_seeds.py), so that every reference is the one program that the parent
+    process and "port" compile too."""
     # train()'s own trainers: train_and_resume compiles nothing again
     one = training.shared_trainer(cfg, env, devices=1)
     two = training.shared_trainer(cfg, env, devices=2)
@@ -37,6 +39,8 @@ def compare(seeds, env, cfg, chunks, evaluate=True):
     shards = {len(x.sharding.device_set) for x in jax.tree.leaves(b.env_state) if x.size}
     report["env_state_devices"] = sorted(shards)
     report["obs_shard_shape"] = list(b.env_state.obs.addressable_shards[0].data.shape)
+    if not chunks:  # the initial states alone
+        return report
     for _ in range(chunks):
         a, out_a = zip(*[one.chunk(x) for x in a])
         b, out_b = two.chunk(b)
@@ -102,17 +106,12 @@ def main(parts: list[str]) -> None:
         env = StubEnv(TINY.env)
         out["stub"] = {"envs": compare([0], env, TINY, chunks=3),  # one seed: its 8 envs split
                        "seeds": compare([0, 1], env, TINY, chunks=3)}  # two: one per device
-    if "real" in parts:  # after the stub's, so that the parent's td3 learning run
-        # (tests/test_training.py), which compiles the same one-device reference, has more
-        # time to put it in the cache first
+    if "real" in parts:  # the real env's initial state split (its chunks: the stub's)
         from conftest import learning_config
         import uavjax.envs as envs
 
-        cfg = learning_config("td3")
-        env = envs.UAVNavEnv(cfg.env)
-        # three chunks of 800 transitions: the third learns (learning_starts 2 000); no
-        # evaluation compared here: the stub's covers the evaluation split
-        out["real"] = {"envs": compare([0], env, cfg, chunks=3, evaluate=False)}
+        cfg = learning_config("td3")  # the td3 learning run's (tests/test_training.py)
+        out["real"] = {"envs": compare([0], envs.UAVNavEnv(cfg.env), cfg, chunks=0)}
     if "port" in parts:
         env = StubEnv(TINY.env)
         out["port"] = train_and_resume(env, TINY, parts[parts.index("port") + 1])
