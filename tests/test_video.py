@@ -58,12 +58,12 @@ def no_carry(shape):
 
 @pytest.mark.slow
 def test_mp4_and_the_scene_drawn(tmp_path):
-    import uavjax.envs as envs
-    from uavjax import protocol
+    from uavjax import eval_modes, protocol
 
-    env = envs.make(scenario=1, wind=False, episode_length=10)
-    rec = video.record(evaluation.Flight(env, 2), still, no_carry, None,
-                       protocol.trial_key(0), 1)
+    # the flight of the evaluation above (SHORT's setting): its programs, compiled once
+    env = eval_modes.make_env({"task": "nav", "scenario": 1, "episode_length": 10})
+    flight, _, _ = protocol.stepped(env, 3, None)
+    rec = video.record(flight, still, no_carry, None, protocol.trial_key(0), 1)
     assert rec.qpos.shape == (11, 1, env.mj_model.nq) and rec.live.all()
     images = list(video.frames(env, rec, height=120, width=160, hold=0))
     assert len(images) == int(rec.live.sum()) and images[0].shape == (120, 160, 3)
