@@ -192,9 +192,9 @@ def test_eval_offers_every_fault_and_names_its_files(capsys):
 @pytest.mark.slow  # compiles BUG2 and an actor, each with and without a fault
 def test_robustness_sweeps_a_fault_beside_bug2(tmp_path):
     """eval_modes.robustness: every run and BUG2 at each grid point on the same trials, the
-    points of a factor on one compiled flight; its nominal point is the plain evaluation's
-    figures; a dropout of every beam reading zero (an obstacle on every side) makes BUG2
-    fly otherwise; the files are written."""
+    points of a factor on one compiled flight and one compiled BUG2; its nominal point is
+    the plain evaluation's figures; a dropout of every beam reading zero (an obstacle on
+    every side) makes BUG2 fly otherwise; the files are written."""
     from test_eval import fake_run
 
     from uavjax import eval_modes, protocol
@@ -206,9 +206,12 @@ def test_robustness_sweeps_a_fault_beside_bug2(tmp_path):
     assert [(r["value"], r["approach"]) for r in rows] == [
         (v, a) for v in grid["beam_dropout"] for a in ("3DBUG2", "3DDC-D")]
     env = eval_modes.make_env({"scenario": 2, "dropout_reads": "zero"})
-    flights = {protocol._flight_key(eval_modes.make_env(
-        {"scenario": 2, "dropout_reads": "zero", "beam_dropout": v}), 4) for v in (0.5, 1.0)}
-    assert len(flights) == 1 and flights <= protocol._ROLLOUTS.keys()  # one program for both
+    faulty = [eval_modes.make_env({"scenario": 2, "dropout_reads": "zero", "beam_dropout": v})
+              for v in (0.5, 1.0)]
+    flights = {protocol._flight_key(e, 4) for e in faulty}
+    bug2s = {protocol._actor_key(e, 4, None) for e in faulty}
+    for programs in (flights, bug2s):  # the env's and BUG2's: one program for both values
+        assert len(programs) == 1 and programs <= protocol._ROLLOUTS.keys()
     plain = protocol.evaluate_all(env, 4, 0, [(None, None), (eval_modes.load(run), run)])
     for row, r in zip(rows[:2], plain):
         assert (row["success"], row["time_all"]) == (r.metrics["success"],

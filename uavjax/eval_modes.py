@@ -216,7 +216,7 @@ def film(env, policy: Policy | None, trials: int, seed: int, count: int, path: P
     from uavjax import video
 
     flight, fn, init = protocol.stepped(env, trials, policy)  # the evaluation's programs
-    rec = video.record(flight, fn, init, None if policy is None else policy.params,
+    rec = video.record(flight, fn, init, protocol.params_of(env, policy),
                        protocol.trial_key(seed), count, variation.values(env.config))
     return video.write_video(path, video.frames(env, rec), fps=2 / env.dt)
 

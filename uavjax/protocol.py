@@ -223,8 +223,7 @@ def _prepare(env, trials: int, policies: list[Policy | None]) -> dict[tuple, Any
     parts = {key: flight}
     for policy in policies:
         fn, init = _actor(env, trials, policy)
-        jax.block_until_ready(fn(None if policy is None else policy.params, state,
-                                 init((trials,))))
+        jax.block_until_ready(fn(params_of(env, policy), state, init((trials,))))
         parts[_actor_key(env, trials, policy)] = fn, init
     return parts
 
@@ -242,7 +241,8 @@ def _calls(env, trials: int, seed: int, entries, stack: bool | None
     calls = []
     for signature, members in kinds.items():
         if signature is None:
-            calls.append(((env.config, trials, None, None), members, (None, trial_key(seed))))
+            calls.append(((env.config, trials, None, None), members,
+                          (params_of(env, None), trial_key(seed))))
         elif stack:
             params = jax.tree.map(lambda *x: np.stack(x), *[entries[i][0].params
                                                              for i in members])
@@ -343,10 +343,18 @@ _POOL: concurrent.futures.ThreadPoolExecutor | None = None
 
 def rollout_policy(env, policy: Policy | None):
     """(rollout policy, initial carry) of a trained `policy`, or of BUG2 when None, in the
-    interface of `evaluation.make_rollout` (also what uavjax.video flies)."""
+    interface of `evaluation.make_rollout` (also what uavjax.video flies); its params are
+    `params_of(env, policy)`."""
     if policy is None:
         return bug2.make_policy(env)
     return evaluation.on_obs(policy.apply), policy.initial_carry
+
+
+def params_of(env, policy: Policy | None):
+    """What `rollout_policy(env, policy)` flies `env` with: a trained policy's params, or
+    BUG2's: the env's fault magnitudes (uavjax.envs.variation.values), so that one compiled
+    BUG2 flies every env of one structure."""
+    return variation.values(env.config) if policy is None else policy.params
 
 
 def _compile(env, trials: int, policy: Policy | None, stacked: int | None, args):
@@ -385,9 +393,10 @@ def _flight_key(env, trials: int) -> tuple:
 
 
 def _actor_key(env, trials: int, policy: Policy | None) -> tuple:
-    # a trained policy reads the observation alone; BUG2 reads the env's state
+    # a trained policy reads the observation alone; BUG2 reads the env's state (its fault
+    # magnitudes its params: params_of)
     return (("actor", policy.signature, trials) if policy is not None
-            else ("bug2", type(env).__name__, env.config, trials))
+            else ("bug2", type(env).__name__, variation.structure(env.config), trials))
 
 
 def _flight(env, trials: int) -> evaluation.Flight:

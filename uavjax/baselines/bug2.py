@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from uavjax.envs import controller, faults, lidar
+from uavjax.envs import controller, faults, lidar, variation
 from uavjax.envs.navigation import UAVNavEnv, wrap_angle
 
 NUM_BEAMS = 1080
@@ -150,28 +150,31 @@ def plan(env: UAVNavEnv, cfg: Bug2Config, pos, yaw, target, ranges, state: Bug2S
 
 
 def make_policy(env: UAVNavEnv, cfg: Bug2Config = Bug2Config()):
-    """`policy(params, state, carry) -> (actions, carry)` over a batch of env states, in the
-    interface of `uavjax.evaluation.make_rollout` (`params` is unused), and its
-    `initial_carry(batch_shape)`. It meets the env's sensor faults (uavjax.envs.faults) on
-    its own scan and target."""
+    """`policy(values, state, carry) -> (actions, carry)` over a batch of env states, in the
+    interface of `uavjax.evaluation.make_rollout`, and its `initial_carry(batch_shape)`. It
+    meets the env's sensor faults (uavjax.envs.faults) on its own scan and target, their
+    magnitudes read from `values` (uavjax.envs.variation.values of an env of `env`'s
+    structure; None: `env`'s own): one compiled policy flies every value of a fault, as one
+    compiled flight does (uavjax.evaluation.Flight)."""
     ec = env.config
-    faulty = faults.active(ec)
+    faulty, on = faults.active(ec), variation.on(ec)
     # the observation's stuck beam is this beam of the scan (the same direction)
     stuck_index = None if ec.stuck_beam is None else ec.stuck_beam * NUM_BEAMS // ec.num_beams
 
-    def one(data, info, carry):
+    def one(data, info, carry, config):
         pos = env.position(data)
         yaw = controller.yaw_of(env.quaternion(data))
         ranges = env.scan(data, NUM_BEAMS, env.model(info))  # the env's own obstacles
         target = info["target"]
         if faulty:  # the env's sensor faults on BUG2's own scan and target
             ranges, rel = faults.sense(faults.key(info["rng"]), ranges, target - pos,
-                                       info.get("stuck_range"), ec, stuck_index)
+                                       info.get("stuck_range"), config, stuck_index, on)
             target = pos + rel
         return plan(env, cfg, pos, yaw, target, ranges, carry)
 
-    def policy(params, state, carry):
-        del params
-        return jax.vmap(one)(state.pipeline_state, state.info, carry)
+    def policy(values, state, carry):
+        config = ec if values is None else variation.replace(ec, values)
+        return jax.vmap(lambda d, i, c: one(d, i, c, config))(state.pipeline_state,
+                                                              state.info, carry)
 
     return policy, initial_state
