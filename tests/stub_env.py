@@ -67,7 +67,7 @@ class StubEnv(Env):
         start = jnp.asarray(self.config.start, jnp.float32)
         # within 1.5 m of the start on each axis; nearer in x, y where target_xy_range is
         # (the factor is exactly 1 otherwise)
-        near = min(1.0, self.config.target_xy_range / 1.5)
+        near = jnp.minimum(1.0, self.config.target_xy_range / 1.5)  # (traced in a schedule)
         target = start + jax.random.uniform(key, (3,), minval=-1.5, maxval=1.5) * jnp.array(
             [near, near, 1.0])
         zero = jnp.zeros(())

@@ -174,7 +174,8 @@ def test_a_schedule_trains_its_stages_and_evaluates_the_task(tmp_path):
     (512); the second starts with an empty buffer (its first chunk stores 16 steps and, in
     its 64-transition warm-up and before a whole sequence is stored, updates 5 times); the
     evaluations are those of the run without a schedule (the same episodes, the task as
-    given); a run stopped at the stage boundary resumes as an uninterrupted one."""
+    given); a run stopped at the stage boundary resumes as an uninterrupted one; the
+    stages, the resume among them, run one compiled chunk."""
     cfg = dataclasses.replace(TINY, schedule=SCHEDULE, eval_every=128, keep_checkpoints=True)
     train(cfg, tmp_path / "sched")
     train(dataclasses.replace(TINY, eval_every=128, keep_checkpoints=True), tmp_path / "plain")
@@ -205,6 +206,8 @@ def test_a_schedule_trains_its_stages_and_evaluates_the_task(tmp_path):
     _, part = checkpoint.restore_state(tmp_path / "part", template)
     for x, y in zip(jax.tree.leaves(whole), jax.tree.leaves(part)):
         np.testing.assert_array_equal(x, y)
+    trainer = training.shared_trainer(cfg, StubEnv(cfg.env))  # the runs' own
+    assert trainer.config.schedule == SCHEDULE and trainer.chunk._cache_size() == 1
 
 
 def test_a_config_of_an_earlier_version_loads_where_its_removed_fields_changed_nothing():

@@ -19,6 +19,7 @@ evaluation of a fixed episode set, a progress.csv/TensorBoard row and an orbax c
 from __future__ import annotations
 
 import collections
+import copy
 import dataclasses
 import functools
 import sys
@@ -40,7 +41,7 @@ from uavjax.agents.learner import Agent, AgentOptState, AgentParams, make_agent
 from uavjax.agents.networks import Carry, reset_carry
 from uavjax.agents.replay import Transition, make_buffer
 from uavjax.checkpoint import group_seeds, seed_dir
-from uavjax.envs import scene
+from uavjax.envs import scene, variation
 from uavjax.errors import UsageError
 from uavjax.runlog import WINDOW, RunLog, last_progress_row, progress_column, read_episodes, stopped
 
@@ -86,7 +87,6 @@ class Trainer:
 
     def __post_init__(self):
         cfg = self.config
-        self.train_env = envs.wrap_for_training(self.env)
         self.buffer = make_buffer(cfg.num_envs, cfg.buffer_size, cfg.batch_size // cfg.seq_len,
                                   cfg.sample_length)
         self.chunk = jax.jit(self._chunk, donate_argnums=0)
@@ -125,7 +125,8 @@ class Trainer:
                                            1, 0)
         params, opt = jax.vmap(self.agent.init)(k_agent)
         env_keys = jax.vmap(lambda k: jax.random.split(k, cfg.num_envs))(k_env)
-        env_state = self._env(self.train_env.reset, env_keys)
+        train_env, _ = self._stage(jnp.zeros((), jnp.int32))
+        env_state = self._env(train_env.reset, env_keys)
         seeds = keys.shape[0]
         carry = self.agent.initial_carry((seeds, cfg.num_envs))
         buffer = self._empty_buffers(seeds)
@@ -166,9 +167,26 @@ class Trainer:
         flat = jax.tree.map(lambda x: x.reshape((lead[0] * lead[1],) + x.shape[2:]), args)
         return jax.tree.map(lambda x: x.reshape(lead + x.shape[1:]), fn(*flat))
 
+    def _stage(self, env_steps: jax.Array) -> tuple[Any, Any]:
+        """The wrapped training env and the learning start of the chunk whose first
+        vectorised env step is `env_steps` (traced): the config's, or those of the schedule's
+        stage at that step (`TrainConfig.stage_at`, `stage_config`), picked inside the
+        program, so that all of a schedule's stages run one compiled chunk."""
+        cfg = self.config
+        if not cfg.schedule:
+            return envs.wrap_for_training(self.env), cfg.learning_starts
+        configs = [cfg.stage_config(i) for i in (None, *range(len(cfg.schedule)))]
+        i = jnp.sum(env_steps * cfg.num_envs >= jnp.asarray([s.start for s in cfg.schedule]))
+        env = copy.copy(self.env)  # the stage's targets: the range read as an array
+        env.config = variation.replace(env.config, {"target_xy_range": jnp.asarray(
+            [c.env.target_xy_range for c in configs], jnp.float32)[i]})
+        return (envs.wrap_for_training(env),
+                jnp.asarray([c.learning_starts for c in configs], jnp.int32)[i])
+
     # One jitted chunk ----------------------------------------------------------------------
     def _chunk(self, ts: TrainingState):
-        ts, out = jax.lax.scan(self._iteration, ts, None, length=self.config.chunk_steps)
+        iteration = functools.partial(self._iteration, *self._stage(ts.env_steps[0]))
+        ts, out = jax.lax.scan(iteration, ts, None, length=self.config.chunk_steps)
         ts = sharding.constrain_state(self.mesh, ts)
         learned = out.pop("learned")
         weight = learned / jnp.maximum(learned.sum(), 1.0)
@@ -177,20 +195,21 @@ class Trainer:
                                     for x in jax.tree.leaves((losses, ts.params))]), axis=0)
         return ts, {**out, **losses, "finite": finite, "learned": learned.sum()}
 
-    def _iteration(self, ts: TrainingState, _):
-        """One vectorised env step of every seed, then its updates. The seeds move in
+    def _iteration(self, train_env, learning_starts, ts: TrainingState, _):
+        """One vectorised env step of every seed in `train_env`, then its updates (from
+        `learning_starts` transitions on: `_stage`'s). The seeds move in
         lockstep (same step counts), so the learning-start switch and the policy delay are
         decided once for all of them and stay real branches under the seeds' vmap."""
         cfg, agent = self.config, self.agent
         rng, k_act, k_rand, k_learn = jnp.moveaxis(
             jax.vmap(lambda k: jax.random.split(k, 4))(ts.rng), 1, 0)
-        warmup = ts.env_steps[0] * cfg.num_envs < cfg.learning_starts
+        warmup = ts.env_steps[0] * cfg.num_envs < learning_starts
         action, carry = jax.vmap(functools.partial(agent.act, explore=True))(
             ts.params.actor, ts.env_state.obs, ts.carry, k_act)
         uniform = jax.vmap(lambda k: jax.random.uniform(k, action.shape[1:], minval=-1.0,
                                                         maxval=1.0))(k_rand)
         action = jnp.where(warmup, uniform, action)
-        state = self._env(self.train_env.step, ts.env_state, action)
+        state = self._env(train_env.step, ts.env_state, action)
         done = state.done
         transition = Transition(
             obs=ts.env_state.obs, action=action, reward=state.reward,
@@ -281,11 +300,11 @@ def shared_trainer(config: TrainConfig, env: envs.UAVNavEnv | None = None,
                    devices: int | None = None) -> Trainer:
     """The Trainer that `train` and `train_group` use for `config`, kept per config less
     what the Python loop, the initial state and the checkpoints take care of (the seed, the
-    length, the evaluation period, init_from, keep_checkpoints, the schedule and the stop
-    rule; the trainer takes the seed as an argument): runs of one shape in one process (a
-    resume, other seeds, the tests) compile once."""
+    length, the evaluation period, init_from, keep_checkpoints and the stop rule; the
+    trainer takes the seed as an argument): runs of one shape in one process (a resume,
+    other seeds, the tests) compile once."""
     return _trainer(dataclasses.replace(config, seed=0, total_steps=1, eval_every=1,
-                                        init_from=None, keep_checkpoints=False, schedule=(),
+                                        init_from=None, keep_checkpoints=False,
                                         stop_success=None,
                                         stop_evals=TrainConfig.stop_evals),
                     env, devices)
@@ -421,8 +440,9 @@ def _execute(run: Run, progress: bool, env: envs.UAVNavEnv | None,
              devices: int | None) -> list[dict]:
     """`execute` of the seeds that train.
 
-    With a schedule, each chunk runs in the compiled chunk of the stage that holds its first
-    step (a stage's env; its fresh replay buffer at its first chunk). With
+    With a schedule, each chunk trains in the stage that holds its first step (the stage's
+    targets and learning start, `Trainer._stage`; its fresh replay buffer at its first
+    chunk). With
     `stop_success`, a seed whose evaluation has held it `stop_evals` times in a row ends
     there (the checkpoint of that step its last, `stopped` in its progress.csv) and leaves
     the group's state; the others go on."""
@@ -436,17 +456,7 @@ def _execute(run: Run, progress: bool, env: envs.UAVNavEnv | None,
             raise checkpoint.CheckpointError(f"run directory {run_dir} is unusable "
                                              f"({err.strerror})") from None
     trainer = shared_trainer(cfg, env, devices)
-    stages = [shared_trainer(cfg.stage_config(i), None if env is None
-                             else type(env)(cfg.stage_config(i).env), devices)
-              for i in range(len(cfg.schedule))]
-
-    def trainer_at(step: int) -> Trainer:
-        """The trainer of the chunk starting at `step` (a stage's, or the config's)."""
-        i = cfg.stage_at(step)
-        return trainer if i is None else stages[i]
-
-    # (the first episodes' targets are those of the stage at step 0; params, keys the same)
-    ts = trainer_at(0).init(seeds)
+    ts = trainer.init(seeds)
     eval_keys = trainer.eval_keys(seeds)
     if run.sources:
         ts = sharding.place_state(trainer.mesh, _init_learners(run.sources, seeds, ts))
@@ -509,7 +519,7 @@ def _execute(run: Run, progress: bool, env: envs.UAVNavEnv | None,
             if (i is not None and cfg.schedule[i].fresh_buffer and first_step > 0
                     and cfg.stage_at(first_step - cfg.steps_per_chunk) != i):
                 ts = trainer.fresh_buffers(ts)  # the stage's first chunk
-            ts, out = trainer_at(first_step).chunk(ts)
+            ts, out = trainer.chunk(ts)
             out = sharding.fetch(out)
             bad = [seeds[k] for k, ok in zip(live, out["finite"]) if not ok]
             if bad:

@@ -53,8 +53,9 @@ def values(config: EnvConfig) -> dict[str, np.ndarray]:
 
 
 def replace(config: EnvConfig, values: dict) -> EnvConfig:
-    """`config` with `values` (those of `values()`, or tracers of them) in place of FIELDS,
-    unvalidated: what the env's traced code reads (EnvConfig checks Python numbers)."""
+    """`config` with `values` (those of `values()`, or tracers of them; training's schedule
+    passes a stage's target_xy_range so) in place of its fields, unvalidated: what the env's
+    traced code reads (EnvConfig checks Python numbers)."""
     out = copy.copy(config)
     for name, value in values.items():
         object.__setattr__(out, name, value)
