@@ -61,21 +61,19 @@ def record(flight, policy: Callable, init_carry: Callable, params: Any, key: jax
     if not 1 <= count <= flight.num_episodes:
         raise ValueError(f"count must be in 1..{flight.num_episodes}, got {count}")
     beams = flight.env.config.num_beams
-    steps, ended = [], [np.zeros(count, bool)]
+    steps, layout, ended = [], None, np.zeros(count, bool)
 
     def observe(state, done):
+        nonlocal layout, ended
+        if not steps and "layout" in state.info:  # a random world's obstacles, per trial
+            layout = jax.tree.map(lambda x: np.asarray(x)[:count], state.info["layout"])
         steps.append(Recording(np.asarray(state.pipeline_state.qpos)[:count],
                                np.asarray(state.info["target"])[:count],
-                               np.asarray(state.obs)[:count, :beams], ~ended[0]))
-        if len(steps) == 1 and "layout" in state.info:
-            steps[0] = steps[0].replace(layout=jax.tree.map(
-                lambda x: np.asarray(x)[:count], state.info["layout"]))
-        ended[0] = np.asarray(done)[:count]
+                               np.asarray(state.obs)[:count, :beams], ~ended))
+        ended = np.asarray(done)[:count]
 
     flight.fly(policy, init_carry, params, key, values, observe)
-    layout = steps[0].layout
-    return jax.tree.map(lambda *x: np.stack(x), *[r.replace(layout=None) for r in steps]
-                        ).replace(layout=layout)
+    return jax.tree.map(lambda *x: np.stack(x), *steps).replace(layout=layout)
 
 
 def _renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
