@@ -17,6 +17,7 @@ import train as train_py
 from stub_env import TINY, StubEnv, tiny
 from test_cli import as_options, one_line_exit_2
 from uavjax import checkpoint, launch, training
+from uavjax.agents.replay import Transition
 
 SEEDS = (3, 0, 5)
 
@@ -268,10 +269,19 @@ def test_the_policy_delay_updates_as_a_reference_loop_does():
     """TD3 (delay 2): `_learn`'s updates of two seeds, one `cond` per update, against a
     reference loop that runs the actor and target step after even critic updates; 3 per env
     step, from an even and from an odd counter (one compile of each: the counter is traced)."""
-    cfg = tiny(algo="td3", net="mlp", updates_per_step=3, learning_starts=0)
+    cfg = tiny(algo="td3", net="mlp", updates_per_step=3)
     trainer = training.make_trainer(cfg, StubEnv(cfg.env))
     agent = trainer.agent
-    first, _ = trainer.chunk(trainer.init([0, 1]))  # a buffer to sample from
+    # a buffer to sample from: 16 steps of random transitions in every env of both seeds
+    rng = np.random.default_rng(0)
+    uniform = lambda *tail: rng.uniform(-1, 1, (2, cfg.num_envs, 16, *tail)  # noqa: E731
+                                        ).astype(np.float32)
+    steps = Transition(obs=uniform(agent.obs_size), action=uniform(3), reward=uniform(),
+                       terminal=np.zeros((2, cfg.num_envs, 16), np.float32),
+                       next_obs=uniform(agent.obs_size),
+                       first=(uniform() > 0.8).astype(np.float32), carry=())
+    first = trainer.init([0, 1])
+    first = first.replace(buffer=jax.jit(jax.vmap(trainer.buffer.add))(first.buffer, steps))
     key = jax.numpy.stack([jax.random.PRNGKey(s) for s in (7, 8)])
     learn = jax.jit(trainer._learn)
     jaxpr = jax.make_jaxpr(trainer._learn)(first.params, first.opt, first.buffer, key,
