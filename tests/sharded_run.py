@@ -70,12 +70,33 @@ def rows(run_dir) -> list[dict]:
                 for r in csv.DictReader(f)]
 
 
+def save_device_arrays(run_dir, state, cfg) -> list[int]:
+    """Checkpoint 0 of one seed's `state` as uavjax wrote checkpoints before 2026-12-25: the
+    device arrays themselves, here split over two devices (checkpoint.save now writes host
+    copies); the device counts of its env-state leaves."""
+    import orbax.checkpoint as ocp
+
+    from uavjax import checkpoint
+
+    rest, buffer = checkpoint._split(state)
+    with checkpoint._manager(run_dir, True) as mngr:
+        mngr.save(0, args=ocp.args.Composite(
+            state=ocp.args.StandardSave(rest), buffer=ocp.args.StandardSave(buffer),
+            policy=ocp.args.StandardSave(state.params.actor),
+            config=ocp.args.JsonSave(cfg.to_json())))
+        mngr.wait_until_finished()
+    checkpoint.write_config_json(run_dir, cfg)
+    return sorted({len(x.sharding.device_set) for x in jax.tree.leaves(state.env_state)})
+
+
 def train_and_resume(env, cfg, root) -> dict:
     """train() on one device against train() split over two, stopped halfway and resumed
     (the restored state is placed on the mesh again); and root/one-half, a run the parent
     process (one device) trained halfway, resumed here on two (1 -> 2). Leaves root/two,
     half a run on two devices, for the parent to read and resume on one (2 -> 1). Their
-    progress.csv rows, and the action of root/one-half's policy read here."""
+    progress.csv rows, and the action of root/one-half's policy read here; and
+    root/device-arrays, seed 0's initial state split over the two devices, saved as device
+    arrays (`save_device_arrays`)."""
     import shutil
     from pathlib import Path
 
@@ -90,8 +111,10 @@ def train_and_resume(env, cfg, root) -> dict:
     policy = uavjax.load_policy(root / "one-half")  # a one-device checkpoint, read on two
     action, _ = policy(np.full((1, policy.obs_size), 0.5, np.float32))
     training.train(cfg, root / "one-half", resume=True, progress=False, env=env, devices=2)
+    initial = training.seed_state(training.shared_trainer(cfg, env, devices=2).init([0]), 0)
     return {"ref": rows(root / "ref"), "two": rows(root / "two-resumed"),
-            "one_half": rows(root / "one-half"), "one_half_action": np.asarray(action).tolist()}
+            "one_half": rows(root / "one-half"), "one_half_action": np.asarray(action).tolist(),
+            "device_arrays": save_device_arrays(root / "device-arrays", initial, cfg)}
 
 
 def main(parts: list[str]) -> None:

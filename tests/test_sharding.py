@@ -12,6 +12,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 
@@ -103,6 +104,24 @@ def test_a_run_of_one_device_resumes_on_two_and_a_run_of_two_reads_on_one(two_de
     training.train(tuned, tmp_path / "tuned", progress=False, env=StubEnv(TINY.env),
                    devices=1)
     assert checkpoint.latest_step(tmp_path / "tuned") == 16 * 8
+
+
+@pytest.mark.slow
+def test_a_checkpoint_of_device_arrays_split_over_two_devices_reads_on_one(two_devices):
+    """checkpoint.save writes host arrays; a checkpoint of device arrays (as uavjax wrote
+    them before 2026-12-25) split over two devices restores here on one, state and policy,
+    to the single-device initial state."""
+    assert two_devices["port"]["device_arrays"] == [2]
+    run = two_devices["root"] / "device-arrays"
+    trainer = training.shared_trainer(TINY, StubEnv(TINY.env), devices=1)
+    want = training.seed_state(trainer.init([0]), 0)
+    step, got = checkpoint.restore_state(run, want)
+    assert step == 0
+    for x, y in zip(jax.tree.leaves(got), jax.tree.leaves(want)):
+        np.testing.assert_array_equal(x, y)
+    actor = checkpoint.restore_policy(run, want.params.actor)
+    for x, y in zip(jax.tree.leaves(actor), jax.tree.leaves(want.params.actor)):
+        np.testing.assert_array_equal(x, y)
 
 
 def test_more_devices_than_the_machine_has_is_one_line(tmp_path, capsys):

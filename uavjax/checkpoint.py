@@ -17,7 +17,9 @@ while saving keeps its previous checkpoint. Two steps are kept (every step with
 250 MB at the defaults): once a new step is complete, the older ones' `buffer` items are
 deleted, so they still hold the params, optimiser and env states and the policy. Leaves are
 keyed by path, not position: a checkpoint written before a field was added to the state
-restores, the new field taking its initial value (and `restore_state` says which).
+restores, the new field taking its initial value (and `restore_state` says which). They are
+written as host (numpy) arrays, so a checkpoint names no devices (a run trained on N devices
+restores on any number).
 """
 
 from __future__ import annotations
@@ -136,11 +138,13 @@ def save(run_dir: str | Path, step: int, state: Any, actor_params: Any,
     (A group of seeds saves every seed first and prunes after, `prune_buffers`, so that a
     kill between two seeds' saves leaves a step that every seed holds with its buffer.)"""
     run_dir = Path(run_dir)
-    rest, buffer = _split(state)
+    # host (numpy) copies: the checkpoint names no devices, and orbax writes a host array
+    # with less work per leaf than a device one
+    rest, buffer = jax.tree.map(np.asarray, _split(state))
     try:
         with _quiet_orbax(), _manager(run_dir, True, config.keep_checkpoints) as mngr:
             items = dict(state=ocp.args.StandardSave(rest),
-                         policy=ocp.args.StandardSave(actor_params),
+                         policy=ocp.args.StandardSave(jax.tree.map(np.asarray, actor_params)),
                          config=ocp.args.JsonSave(config.to_json()))
             if buffer:
                 items[BUFFER] = ocp.args.StandardSave(buffer)
@@ -195,9 +199,10 @@ def latest_step_or_none(run_dir: str | Path) -> int | None:
 
 
 def _any_devices() -> ocp.args.StandardRestore:
-    """orbax's restore of an item as saved, onto this process's first device where the
-    devices it was saved from are not all here (a run trained on N devices reads on any
-    number; `sharding.place_state` then splits it as this run does)."""
+    """orbax's restore of an item as saved: host arrays (`save` writes those), or device
+    arrays (checkpoints written before 2026-12-25) onto this process's first device where
+    the devices they were saved from are not all here (a run trained on N devices reads on
+    any number; `sharding.place_state` then splits it as this run does)."""
     return ocp.args.StandardRestore(
         fallback_sharding=jax.sharding.SingleDeviceSharding(jax.devices()[0]))
 
