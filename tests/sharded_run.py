@@ -81,9 +81,9 @@ def save_device_arrays(run_dir, state, cfg) -> list[int]:
     rest, buffer = checkpoint._split(state)
     with checkpoint._manager(run_dir, True) as mngr:
         mngr.save(0, args=ocp.args.Composite(
-            state=ocp.args.StandardSave(rest), buffer=ocp.args.StandardSave(buffer),
-            policy=ocp.args.StandardSave(state.params.actor),
-            config=ocp.args.JsonSave(cfg.to_json())))
+            state=ocp.args.StandardSave(rest), policy=ocp.args.StandardSave(state.params.actor),
+            config=ocp.args.JsonSave(cfg.to_json()),
+            **{checkpoint.BUFFER: ocp.args.StandardSave(buffer)}))
         mngr.wait_until_finished()
     checkpoint.write_config_json(run_dir, cfg)
     return sorted({len(x.sharding.device_set) for x in jax.tree.leaves(state.env_state)})
