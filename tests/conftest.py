@@ -32,7 +32,7 @@ from uavjax.agents.config import TrainConfig  # noqa: E402
 # the longest files leave the other worker idle. These run first, longest first (by the
 # cold suite's per-file times of 2026-12-25), the rest in their usual order. test_training
 # and test_sharding start together: the sharded run's real-env reference is the td3
-# learning run's initial state (tests/sharded_run.py), read from the cache where that run
+# learning run's initial state (tests/test_sharding.py), read from the cache where that run
 # has compiled it first.
 LONGEST_FIRST = ["test_training.py", "test_sharding.py", "test_dynamics.py", "test_eval.py",
                  "test_seeds.py", "test_env.py", "test_agents.py", "test_zoo.py",

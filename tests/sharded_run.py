@@ -1,7 +1,12 @@
 """Run by tests/test_sharding.py in a subprocess with two forced CPU devices
-(XLA_FLAGS=--xla_force_host_platform_device_count=2): the same training chunks and
-evaluation on one device and split over two, and how far apart they end; the real env's
-initial state, likewise. Prints JSON."""
+(XLA_FLAGS=--xla_force_host_platform_device_count=2): training chunks and an evaluation
+split over two devices, and the real env's initial state, saved for the parent process to
+compare with its single-device references (`compare`); runs trained and resumed on two
+devices. Prints JSON.
+
+The references are the parent's: the persistent compilation cache keys a program by the
+devices of its process too, so a single-device program compiled here would not be read
+from the parent's entries but compiled again."""
 
 import dataclasses
 import json
@@ -16,8 +21,11 @@ from uavjax import sharding, training
 
 
 def max_diff(a, b) -> float:
+    """The largest absolute difference between the leaves of two trees (or leaf lists)."""
+    a, b = jax.tree.leaves(a), jax.tree.leaves(b)
+    assert len(a) == len(b), (len(a), len(b))
     return max(float(np.max(np.abs(np.asarray(x, np.float64) - np.asarray(y, np.float64))))
-               if np.size(x) else 0.0 for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+               if np.size(x) else 0.0 for x, y in zip(a, b))
 
 
 def joined(parts):
@@ -25,39 +33,55 @@ def joined(parts):
     return training.stack_states([training.seed_state(x, 0) for x in parts])
 
 
-def compare(seeds, env, cfg, chunks, evaluate=True):
-    """`seeds` trained for `chunks` chunks (0: their initial states alone) on two devices
-    against each seed alone on one (a group's seed k is its one-seed run:
-    tests/test_seeds.py), so that every reference is the one program that the parent
-    process and "port" compile too."""
-    # train()'s own trainers: train_and_resume compiles nothing again
-    one = training.shared_trainer(cfg, env, devices=1)
-    two = training.shared_trainer(cfg, env, devices=2)
-    a, b = [one.init([s]) for s in seeds], two.init(seeds)
-    report = {"init": max_diff(joined(a), b), "split_axis": sharding.split_axis(
-        two.mesh, len(seeds), cfg.num_envs)}
+def split(seeds, env, cfg, chunks, path) -> dict:
+    """`seeds` on two devices: their initial state, then `chunks` chunks (0: the initial
+    state alone) and their evaluation. The arrays go to `path` (an npz of leaf lists:
+    "init", "params", "obs", "done", "eval_return", "eval_success"), how they are split
+    to the returned dict."""
+    two = training.shared_trainer(cfg, env, devices=2)  # train()'s own trainer
+    b = two.init(seeds)
     shards = {len(x.sharding.device_set) for x in jax.tree.leaves(b.env_state) if x.size}
-    report["env_state_devices"] = sorted(shards)
-    report["obs_shard_shape"] = list(b.env_state.obs.addressable_shards[0].data.shape)
-    if not chunks:  # the initial states alone
+    report = {"split_axis": sharding.split_axis(two.mesh, len(seeds), cfg.num_envs),
+              "env_state_devices": sorted(shards),
+              "obs_shard_shape": list(b.env_state.obs.addressable_shards[0].data.shape)}
+    arrays = {"init": [np.asarray(x) for x in jax.tree.leaves(b)]}  # the chunks donate b
+    if chunks:
+        for _ in range(chunks):
+            b, out = two.chunk(b)
+        arrays |= {"params": jax.tree.leaves(b.params), "obs": [b.env_state.obs],
+                   "done": [out["done"]]}
+        report["sharded_after"] = len(b.env_state.obs.sharding.device_set)
+        ev = two.evaluate(b.params.actor, two.eval_keys(seeds))
+        arrays |= {"eval_return": [ev.ret], "eval_success": [ev.success]}
+    np.savez(path, **{f"{k}.{i}": np.asarray(x) for k, xs in arrays.items()
+                      for i, x in enumerate(xs)})
+    return report
+
+
+def compare(seeds, env, cfg, chunks, split_report, path) -> dict:
+    """`split`'s run of `seeds` (its report and arrays at `path`) against each seed alone on
+    one device, run here (a group's seed k is its one-seed run: tests/test_seeds.py):
+    `split_report` with how far apart they end."""
+    with np.load(path) as saved:
+        names = [n.rsplit(".", 1)[0] for n in saved.files]
+        b = {k: [saved[f"{k}.{i}"] for i in range(names.count(k))] for k in set(names)}
+    one = training.shared_trainer(cfg, env, devices=1)
+    a = [one.init([s]) for s in seeds]
+    report = {**split_report, "init": max_diff(joined(a), b["init"])}
+    if not chunks:
         return report
     for _ in range(chunks):
         a, out_a = zip(*[one.chunk(x) for x in a])
-        b, out_b = two.chunk(b)
     params = joined([x.params for x in a])
-    report["params"] = max_diff(params, b.params)
+    report["params"] = max_diff(params, b["params"])
     report["params_scale"] = max(float(np.max(np.abs(x))) for x in jax.tree.leaves(params))
-    report["obs"] = max_diff(joined([x.env_state.obs for x in a]), b.env_state.obs)
+    report["obs"] = max_diff(joined([x.env_state.obs for x in a]), b["obs"])
     done = np.concatenate([o["done"] for o in out_a], axis=1)  # (steps, seeds, envs)
-    report["done_equal"] = bool(np.array_equal(done, out_b["done"]))
+    report["done_equal"] = bool(np.array_equal(done, b["done"][0]))
     report["learned"] = float(out_a[0]["learned"])
-    report["sharded_after"] = len(b.env_state.obs.sharding.device_set)
-    if not evaluate:
-        return report
     ev_a = joined([one.evaluate(x.params.actor, one.eval_keys([s])) for x, s in zip(a, seeds)])
-    ev_b = two.evaluate(b.params.actor, two.eval_keys(seeds))
-    report["eval_return"] = max_diff(ev_a.ret, ev_b.ret)
-    report["eval_success_equal"] = bool(np.array_equal(ev_a.success, ev_b.success))
+    report["eval_return"] = max_diff(ev_a.ret, b["eval_return"])
+    report["eval_success_equal"] = bool(np.array_equal(ev_a.success, b["eval_success"][0]))
     return report
 
 
@@ -90,20 +114,17 @@ def save_device_arrays(run_dir, state, cfg) -> list[int]:
 
 
 def train_and_resume(env, cfg, root) -> dict:
-    """train() on one device against train() split over two, stopped halfway and resumed
-    (the restored state is placed on the mesh again); and root/one-half, a run the parent
-    process (one device) trained halfway, resumed here on two (1 -> 2). Leaves root/two,
-    half a run on two devices, for the parent to read and resume on one (2 -> 1). Their
-    progress.csv rows, and the action of root/one-half's policy read here; and
-    root/device-arrays, seed 0's initial state split over the two devices, saved as device
-    arrays (`save_device_arrays`)."""
+    """train() split over two devices, stopped halfway and resumed (the restored state is
+    placed on the mesh again), as root/two-resumed, for the parent's one-device run root/ref;
+    and root/one-half, a run the parent trained halfway on one device, resumed here on two
+    (1 -> 2). Leaves root/two, half a run on two devices, for the parent to read and resume
+    on one (2 -> 1). Their progress.csv rows, and the action of root/one-half's policy read
+    here; and root/device-arrays, seed 0's initial state split over the two devices, saved
+    as device arrays (`save_device_arrays`)."""
     import shutil
-    from pathlib import Path
 
     import uavjax
 
-    root = Path(root)
-    training.train(cfg, root / "ref", progress=False, env=env, devices=1)
     half = dataclasses.replace(cfg, total_steps=cfg.total_steps // 2)
     training.train(half, root / "two", progress=False, env=env, devices=2)
     shutil.copytree(root / "two", root / "two-resumed")
@@ -112,32 +133,41 @@ def train_and_resume(env, cfg, root) -> dict:
     action, _ = policy(np.full((1, policy.obs_size), 0.5, np.float32))
     training.train(cfg, root / "one-half", resume=True, progress=False, env=env, devices=2)
     initial = training.seed_state(training.shared_trainer(cfg, env, devices=2).init([0]), 0)
-    return {"ref": rows(root / "ref"), "two": rows(root / "two-resumed"),
-            "one_half": rows(root / "one-half"), "one_half_action": np.asarray(action).tolist(),
+    return {"two": rows(root / "two-resumed"), "one_half": rows(root / "one-half"),
+            "one_half_action": np.asarray(action).tolist(),
             "device_arrays": save_device_arrays(root / "device-arrays", initial, cfg)}
 
 
-def main(parts: list[str]) -> None:
-    """`parts`: "stub", "real" and "port ROOT" (one process for all: one JAX start, one
-    import)."""
-    if os.environ.get("UAVJAX_JAX_CACHE"):  # the tests' cache: one device's programs hit it
+def real_config():
+    """The real env's config split here: the td3 learning run's (tests/test_training.py),
+    whose single-device initial state the parent reads from that run's cache entry."""
+    from conftest import learning_config
+
+    return learning_config("td3")
+
+
+STUB = {"envs": [0], "seeds": [0, 1]}
+"""The stub's two splits: one seed, its 8 envs split; two seeds, one per device."""
+
+
+def main(root: str) -> None:
+    """Everything above in one process (one JAX start, one import), its arrays under
+    `root`."""
+    from pathlib import Path
+
+    import uavjax.envs as envs
+
+    if os.environ.get("UAVJAX_JAX_CACHE"):  # the tests' cache (for a second suite)
         jax.config.update("jax_compilation_cache_dir", os.environ["UAVJAX_JAX_CACHE"])
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
     assert len(jax.devices()) == 2, jax.devices()
-    out = {}
-    if "stub" in parts:  # TINY, as the parent's and "port"'s runs: one compile each
-        env = StubEnv(TINY.env)
-        out["stub"] = {"envs": compare([0], env, TINY, chunks=3),  # one seed: its 8 envs split
-                       "seeds": compare([0, 1], env, TINY, chunks=3)}  # two: one per device
-    if "real" in parts:  # the real env's initial state split (its chunks: the stub's)
-        from conftest import learning_config
-        import uavjax.envs as envs
-
-        cfg = learning_config("td3")  # the td3 learning run's (tests/test_training.py)
-        out["real"] = {"envs": compare([0], envs.UAVNavEnv(cfg.env), cfg, chunks=0)}
-    if "port" in parts:
-        env = StubEnv(TINY.env)
-        out["port"] = train_and_resume(env, TINY, parts[parts.index("port") + 1])
+    root, env = Path(root), StubEnv(TINY.env)
+    out = {"stub": {k: split(seeds, env, TINY, 3, root / f"stub-{k}.npz")
+                    for k, seeds in STUB.items()}}
+    # the real env's initial state alone (the chunks that step a split state: the stub's)
+    cfg = real_config()
+    out["real"] = split([0], envs.UAVNavEnv(cfg.env), cfg, 0, root / "real.npz")
+    out["port"] = train_and_resume(env, TINY, root)
     try:
         training.check_devices(2, 3, 9)
     except ValueError as err:
@@ -146,4 +176,4 @@ def main(parts: list[str]) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    main(sys.argv[1])

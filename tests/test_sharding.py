@@ -19,17 +19,18 @@ import pytest
 import sharded_run
 import train as train_py
 import uavjax
+import uavjax.envs as envs
 from stub_env import TINY, StubEnv
 from uavjax import checkpoint, export, protocol, training
 
 TESTS = Path(__file__).parent
 
 
-def run_two_devices(*args) -> dict:
+def run_two_devices(root) -> dict:
     flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2"
     env = {**os.environ, "XLA_FLAGS": flags.strip(),
            "PYTHONPATH": os.pathsep.join([str(TESTS), str(TESTS.parent)])}
-    proc = subprocess.run([sys.executable, str(TESTS / "sharded_run.py"), *args], env=env,
+    proc = subprocess.run([sys.executable, str(TESTS / "sharded_run.py"), str(root)], env=env,
                           cwd=TESTS, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     line = [x for x in proc.stdout.splitlines() if x.startswith("RESULT ")][-1]
@@ -44,19 +45,28 @@ def check(r: dict, axis: int, shard_shape: list[int], rtol: float) -> None:
     # float32 rounding only: a split sum adds its parts in another order
     assert r["params"] <= rtol * r["params_scale"] and r["obs"] <= 1e-4
     assert r["done_equal"]
-    if "eval_return" in r:  # the evaluation split over the devices too
-        assert r["eval_success_equal"] and r["eval_return"] <= 1e-3
+    assert r["eval_success_equal"] and r["eval_return"] <= 1e-3  # the evaluation split too
 
 
 @pytest.fixture(scope="module")
 def two_devices(tmp_path_factory) -> dict:
-    """The stub's and the real env's comparisons and the runs moved between one and two
-    devices, from one subprocess; `root` holds the runs (one-half: trained here on one
+    """The stub's and the real env's runs split over two devices in one subprocess, each
+    against its single-device reference run here; and the runs moved between one and two
+    devices; `root` holds the runs (ref: a run trained here; one-half: trained here on one
     device, then resumed there on two; two: half a run trained there on two)."""
-    root = tmp_path_factory.mktemp("runs")
+    root, env = tmp_path_factory.mktemp("runs"), StubEnv(TINY.env)
     training.train(dataclasses.replace(TINY, total_steps=TINY.total_steps // 2),
-                   root / "one-half", progress=False, env=StubEnv(TINY.env), devices=1)
-    return run_two_devices("stub", "real", "port", str(root)) | {"root": root}
+                   root / "one-half", progress=False, env=env, devices=1)
+    out = run_two_devices(root)
+    for k, seeds in sharded_run.STUB.items():
+        out["stub"][k] = sharded_run.compare(seeds, env, TINY, 3, out["stub"][k],
+                                             root / f"stub-{k}.npz")
+    cfg = sharded_run.real_config()
+    out["real"] = sharded_run.compare([0], envs.UAVNavEnv(cfg.env), cfg, 0, out["real"],
+                                      root / "real.npz")
+    training.train(TINY, root / "ref", progress=False, env=env, devices=1)
+    out["port"]["ref"] = sharded_run.rows(root / "ref")
+    return out | {"root": root}
 
 
 @pytest.mark.slow
@@ -74,7 +84,7 @@ def test_sharded_equals_single_device_in_the_stub(two_devices):
 def test_the_real_envs_state_splits_as_the_stubs(two_devices):
     """The real env's state (MJX's data, the wind, the targets) placed on the two devices,
     its envs split, is the single-device one; the chunks that step it are the stub's."""
-    r = two_devices["real"]["envs"]
+    r = two_devices["real"]
     assert r["split_axis"] == 1 and r["env_state_devices"] == [2]
     assert r["obs_shard_shape"] == [1, 8, 26] and r["init"] == 0.0
 
