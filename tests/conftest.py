@@ -7,7 +7,7 @@ import tempfile
 # The tests spend most of their time compiling (the MJX step inside scans, the learners),
 # and most of a compile is LLVM's optimisation. At -O1 instead of XLA:CPU's -O3 a compile
 # takes about 35 % less time and the compiled programs run as fast (measured on this
-# project's learning and 1 000-step tests; -O0 compiles faster still but runs 3 times
+# project's learning and long-rollout tests; -O0 compiles faster still but runs 3 times
 # slower). Only the tests' processes (and the scripts they start) are affected; set before
 # JAX starts its backend, and left alone where XLA_FLAGS already sets a level.
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):

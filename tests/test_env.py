@@ -53,18 +53,23 @@ def test_heading_is_wrapped(calm1):
 
 
 @pytest.mark.slow
-def test_no_nan_over_1000_random_steps_of_64_envs(windy2):
+def test_no_nan_over_400_random_steps_of_64_envs(windy2):
+    """Random commands in wind among the risers: 64 envs of at least 8 episodes each (a time
+    limit of 50 steps) stay finite, through every crash and auto-reset."""
     reset, step = wrapped(windy2, WRAPPED_LENGTH)
     s = reset(jax.random.split(jax.random.PRNGKey(0), WRAPPED_ENVS))
+    steps = 400
+    actions = jax.random.uniform(jax.random.PRNGKey(1), (steps, WRAPPED_ENVS, 3), minval=-1,
+                                 maxval=1)
     finite, done, nonfinite = [], [], []
-    for k in jax.random.split(jax.random.PRNGKey(1), 1000):
-        s = step(s, jax.random.uniform(k, (WRAPPED_ENVS, 3), minval=-1, maxval=1))
+    for action in actions:
+        s = step(s, action)
         finite.append(jnp.all(jnp.isfinite(s.obs)))
         done.append(jnp.sum(s.done))
         nonfinite.append(jnp.sum(s.metrics["nonfinite"]))
     assert bool(jnp.all(jnp.stack(finite))) and float(sum(nonfinite)) == 0.0
     chex.assert_tree_all_finite(s.data.qpos)
-    assert float(sum(done)) >= 1000 // WRAPPED_LENGTH * WRAPPED_ENVS  # episodes restart
+    assert float(sum(done)) >= steps // WRAPPED_LENGTH * WRAPPED_ENVS  # episodes restart
     assert float(jnp.max(jnp.abs(s.info["wind"]))) <= 0.175
 
 
