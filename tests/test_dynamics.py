@@ -24,7 +24,8 @@ G = 9.81
 
 def hold(j, state, vel_sp, periods):
     """`periods` control periods of one velocity set-point at the start yaw."""
-    data, info = state.data, state.info
+    # committed to the device, as physics' outputs are: one program for every period
+    data, info = jax.device_put((state.data, state.info), jax.devices()[0])
     model = j.env.model(info)
     yaw = controller.yaw_of(j.env.quaternion(data))
     for _ in range(periods):
