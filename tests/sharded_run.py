@@ -36,12 +36,13 @@ def joined(parts):
 def split(seeds, env, cfg, chunks, path) -> dict:
     """`seeds` on two devices: their initial state, then `chunks` chunks (0: the initial
     state alone) and their evaluation. The arrays go to `path` (an npz of leaf lists:
-    "init", "params", "obs", "done", "eval_return", "eval_success"), how they are split
-    to the returned dict."""
+    "init", "params", "obs", "done", "eval_return", "eval_success"); the returned dict
+    says how they are split, and the seeds and chunks (what `compare` runs again)."""
     two = training.shared_trainer(cfg, env, devices=2)  # train()'s own trainer
     b = two.init(seeds)
     shards = {len(x.sharding.device_set) for x in jax.tree.leaves(b.env_state) if x.size}
-    report = {"split_axis": sharding.split_axis(two.mesh, len(seeds), cfg.num_envs),
+    report = {"seeds": list(seeds), "chunks": chunks,
+              "split_axis": sharding.split_axis(two.mesh, len(seeds), cfg.num_envs),
               "env_state_devices": sorted(shards),
               "obs_shard_shape": list(b.env_state.obs.addressable_shards[0].data.shape)}
     arrays = {"init": [np.asarray(x) for x in jax.tree.leaves(b)]}  # the chunks donate b
@@ -58,10 +59,11 @@ def split(seeds, env, cfg, chunks, path) -> dict:
     return report
 
 
-def compare(seeds, env, cfg, chunks, split_report, path) -> dict:
-    """`split`'s run of `seeds` (its report and arrays at `path`) against each seed alone on
-    one device, run here (a group's seed k is its one-seed run: tests/test_seeds.py):
-    `split_report` with how far apart they end."""
+def compare(env, cfg, split_report, path) -> dict:
+    """`split`'s run (its report, and its arrays at `path`) against each of its seeds alone
+    on one device, run here for as many chunks (a group's seed k is its one-seed run:
+    tests/test_seeds.py): `split_report` with how far apart they end."""
+    seeds, chunks = split_report["seeds"], split_report["chunks"]
     with np.load(path) as saved:
         names = [n.rsplit(".", 1)[0] for n in saved.files]
         b = {k: [saved[f"{k}.{i}"] for i in range(names.count(k))] for k in set(names)}

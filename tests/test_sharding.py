@@ -58,11 +58,10 @@ def two_devices(tmp_path_factory) -> dict:
     training.train(dataclasses.replace(TINY, total_steps=TINY.total_steps // 2),
                    root / "one-half", progress=False, env=env, devices=1)
     out = run_two_devices(root)
-    for k, seeds in sharded_run.STUB.items():
-        out["stub"][k] = sharded_run.compare(seeds, env, TINY, 3, out["stub"][k],
-                                             root / f"stub-{k}.npz")
+    for k in sharded_run.STUB:
+        out["stub"][k] = sharded_run.compare(env, TINY, out["stub"][k], root / f"stub-{k}.npz")
     cfg = sharded_run.real_config()
-    out["real"] = sharded_run.compare([0], envs.UAVNavEnv(cfg.env), cfg, 0, out["real"],
+    out["real"] = sharded_run.compare(envs.UAVNavEnv(cfg.env), cfg, out["real"],
                                       root / "real.npz")
     training.train(TINY, root / "ref", progress=False, env=env, devices=1)
     out["port"]["ref"] = sharded_run.rows(root / "ref")
